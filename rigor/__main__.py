@@ -1,0 +1,5 @@
+import sys
+
+from rigor.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Backends behind Protocols: predictors, descriptors, maskers (architecture.md §4)."""

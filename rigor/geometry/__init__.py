@@ -1,0 +1,1 @@
+"""Small pure geometry functions. Conventions: docs/conventions.md (one owner per convention)."""

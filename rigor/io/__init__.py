@@ -1,0 +1,1 @@
+"""Input and output: captures, artifact store, PLY, TUM."""
