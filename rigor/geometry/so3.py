@@ -48,18 +48,25 @@ def so3_exp(omega: np.ndarray) -> np.ndarray:
 def so3_log(R: np.ndarray) -> np.ndarray:
     """Inverse of :func:`so3_exp`: (3, 3) rotation -> axis-angle (3,), angle in [0, π]."""
     R = np.asarray(R, dtype=np.float64)
-    cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    theta = float(np.arccos(cos_t))
-    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    if theta < 1e-9:
-        return 0.5 * w
-    if np.pi - theta < 1e-6:
-        # Near π the antisymmetric part vanishes: take the axis from the symmetric part.
-        S = (R + np.eye(3)) / 2.0
-        axis = S[np.argmax(np.diag(S))]
+    cos_t = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # 2 sin θ n
+    sin_t = 0.5 * float(np.linalg.norm(w))
+    # atan2 keeps θ accurate near 0 and π, where arccos of the trace loses half the digits
+    # (that made |log R| wrong by ~1e-4 relative at θ = π - 2e-6).
+    theta = float(np.arctan2(sin_t, cos_t))
+    if sin_t < 1e-6 and cos_t < 0:
+        # Near π the antisymmetric part vanishes: take the axis from the symmetric part
+        # (R + R^T)/2 = cos θ I + (1 - cos θ) n n^T, and its sign from w (without that sign,
+        # log(exp(ω)) returned -ω for about half the axes just below π).
+        B = ((R + R.T) / 2.0 - cos_t * np.eye(3)) / (1.0 - cos_t)
+        axis = B[np.argmax(np.diag(B))]
         axis = axis / np.linalg.norm(axis)
+        if w @ axis < 0:
+            axis = -axis
         return theta * axis
-    return theta / (2.0 * np.sin(theta)) * w
+    if sin_t < 1e-12:
+        return 0.5 * w
+    return theta / (2.0 * sin_t) * w
 
 
 def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:

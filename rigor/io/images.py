@@ -1,0 +1,119 @@
+"""Image files: strict reading (truncated files are errors, not grey fill), header-only sizes, atomic writes.
+
+Colour order is RGB everywhere in rigor; OpenCV's BGR appears only inside this module. EXIF orientation is
+ignored on purpose: an equirect's columns are longitudes and must not be rotated.
+"""
+from __future__ import annotations
+
+import io
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image, UnidentifiedImageError
+
+from rigor.errors import CaptureError
+
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+_PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+_JPEG_MAGIC = b"\xff\xd8\xff"
+_JPEG_EOI = b"\xff\xd9"
+_TAIL = 4096  # bytes searched for the end marker (tolerates short trailing padding after it)
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """Decode an image file fully: (H, W, 3) uint8 RGB.
+
+    Grey, palette and alpha images are converted to RGB (alpha dropped); 16-bit images keep their top 8 bits.
+    Raises :class:`CaptureError` naming the file if it is missing, empty, not an image, or truncated
+    (a PNG without its IEND chunk, a JPEG without its end-of-image marker, or data that stops early).
+    """
+    path = Path(path)
+    data = _read_bytes(path)
+    _check_complete(path, data)
+    try:
+        with Image.open(io.BytesIO(data)) as im:
+            im.load()
+            return _to_rgb8(im)
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise CaptureError(f"{path}: unreadable or truncated image ({exc}); re-export or remove the file") from exc
+
+
+def read_equirect(path: str | os.PathLike) -> np.ndarray:
+    """:func:`read_image` plus the equirect check: (H, W, 3) uint8 RGB with W = 2 H exactly."""
+    img = read_image(path)
+    h, w = img.shape[:2]
+    if w != 2 * h:
+        raise CaptureError(f"{path}: size {w}x{h} is not a 2:1 equirect (width must be exactly 2 x height)")
+    return img
+
+
+def image_size(path: str | os.PathLike) -> tuple[int, int]:
+    """(width, height) read from the file header without decoding the pixels."""
+    path = Path(path)
+    try:
+        with Image.open(path) as im:
+            return int(im.size[0]), int(im.size[1])
+    except FileNotFoundError as exc:
+        raise CaptureError(f"{path}: image file not found") from exc
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+        raise CaptureError(f"{path}: unreadable image header ({type(exc).__name__}); "
+                           "the file is empty, truncated or not an image") from exc
+
+
+def write_image(path: str | os.PathLike, rgb: np.ndarray) -> None:
+    """Write (H, W, 3) RGB or (H, W) grey, uint8 or uint16, atomically (temporary file + rename).
+
+    The format follows the suffix (``.png`` lossless, recommended; ``.jpg``/``.jpeg`` quality 95).
+    """
+    path = Path(path)
+    img = np.asarray(rgb)
+    if img.dtype not in (np.uint8, np.uint16) or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+        raise ValueError(f"write_image needs (H, W) or (H, W, 3) uint8/uint16, got {img.shape} {img.dtype}")
+    ext = path.suffix.lower() or ".png"
+    params = [cv2.IMWRITE_JPEG_QUALITY, 95] if ext in (".jpg", ".jpeg") else []
+    bgr = img[..., ::-1] if img.ndim == 3 else img
+    ok, buf = cv2.imencode(ext, np.ascontiguousarray(bgr), params)
+    if not ok:
+        raise ValueError(f"cannot encode an image as {ext} for {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(buf.tobytes())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError as exc:
+        raise CaptureError(f"{path}: image file not found") from exc
+    except OSError as exc:
+        raise CaptureError(f"{path}: cannot read the image file ({exc.strerror})") from exc
+    if not data:
+        raise CaptureError(f"{path}: image file is empty (0 bytes)")
+    return data
+
+
+def _check_complete(path: Path, data: bytes) -> None:
+    """Decoders accept some truncated files silently; the container's end marker must be present."""
+    if data.startswith(_PNG_MAGIC) and _PNG_IEND not in data[-_TAIL:]:
+        raise CaptureError(f"{path}: truncated PNG (no IEND chunk at the end); re-export the image")
+    if data.startswith(_JPEG_MAGIC) and _JPEG_EOI not in data[-_TAIL:]:
+        raise CaptureError(f"{path}: truncated JPEG (no end-of-image marker); re-export the image")
+
+
+def _to_rgb8(im: Image.Image) -> np.ndarray:
+    if im.mode in ("I;16", "I;16B", "I;16L", "I"):
+        a = np.asarray(im).astype(np.int64)
+        wide = im.mode.startswith("I;16") or a.max(initial=0) > 255  # "I" may hold 8-bit values
+        a = np.clip(a >> 8 if wide else a, 0, 255).astype(np.uint8)
+        return np.repeat(a[..., None], 3, axis=2)
+    if im.mode == "RGB":
+        return np.asarray(im, dtype=np.uint8).copy()
+    return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()

@@ -1,0 +1,88 @@
+"""Video captures: sample equirect frames at a fixed rate by their stream timestamps and store them as PNG.
+
+Frames are chosen on a time grid anchored at the first frame: the first frame whose stream timestamp
+(``CAP_PROP_POS_MSEC``) reaches each grid point ``t_0 + k / rate_hz`` is kept, so a variable frame rate or
+dropped frames do not shift the sampling. Timestamps are the stream's, in seconds from its start.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+from pathlib import Path
+
+import cv2
+
+from rigor.errors import CaptureError, ConfigError
+from rigor.io.capture import Capture, Panorama
+from rigor.io.images import write_image
+
+log = logging.getLogger(__name__)
+
+_EPS_S = 1e-6  # tolerance of the grid comparison (stream timestamps are rounded to ms)
+
+
+def default_frames_dir(video: Path) -> Path:
+    """``<video stem>_frames`` beside the video."""
+    return video.with_name(f"{video.stem}_frames")
+
+
+def read_video(video: str | os.PathLike, *, rate_hz: float = 3.0,
+               frames_dir: str | os.PathLike | None = None) -> Capture:
+    """Sample ``video`` at ``rate_hz``; frames go to ``frames_dir/frame_{k:06d}.png`` (k = frame number).
+
+    Returns a Capture with ``source='video'``, ``root = frames_dir`` and ``Panorama.frame_index = k``.
+    Raises :class:`CaptureError` for an unreadable video, a non-2:1 frame size, non-increasing stream
+    timestamps or fewer than two sampled frames.
+    """
+    video = Path(video).resolve()
+    if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f"rate_hz must be a positive number of panoramas per second, got {rate_hz!r}")
+    out = Path(frames_dir).resolve() if frames_dir is not None else default_frames_dir(video)
+    cap = cv2.VideoCapture(str(video))
+    if not cap.isOpened():
+        raise CaptureError(f"{video}: cannot open the video (unsupported codec or not a video file)")
+    try:
+        w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        if w != 2 * h or h <= 0:
+            raise CaptureError(f"{video}: frame size {w}x{h} is not a 2:1 equirect (width must be exactly 2 x height)")
+        panos = _sample(cap, video, out, 1.0 / float(rate_hz), (w, h))
+    finally:
+        cap.release()
+    if len(panos) < 2:
+        what = "no frames" if not panos else "only one frame"
+        raise CaptureError(f"{video}: {what} at {rate_hz} Hz; a capture needs at least 2 panoramas "
+                           "(use a longer video or a higher rate_hz)")
+    log.info("video %s: %d panoramas at %.2f Hz -> %s", video, len(panos), rate_hz, out)
+    return Capture(root=str(out), source="video", video=str(video), equirect_size=(w, h), panoramas=tuple(panos))
+
+
+def _sample(cap: cv2.VideoCapture, video: Path, out: Path, period_s: float, size: tuple[int, int]) -> list[Panorama]:
+    panos: list[Panorama] = []
+    next_t: float | None = None
+    prev_t = -math.inf
+    k = -1
+    while cap.grab():
+        k += 1
+        t = cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
+        if not math.isfinite(t):
+            raise CaptureError(f"{video}: frame {k} has no valid stream timestamp ({t})")
+        if t <= prev_t:
+            raise CaptureError(f"{video}: stream timestamps do not increase at frame {k} "
+                               f"({t:.6f} s after {prev_t:.6f} s); re-mux the video or extract frames yourself")
+        prev_t = t
+        if next_t is None:
+            next_t = t
+        if t + _EPS_S < next_t:
+            continue
+        while next_t <= t + _EPS_S:
+            next_t += period_s
+        ok, bgr = cap.retrieve()
+        if not ok or bgr is None:
+            raise CaptureError(f"{video}: frame {k} cannot be decoded (truncated or corrupt video)")
+        if (bgr.shape[1], bgr.shape[0]) != size:
+            raise CaptureError(f"{video}: frame {k} is {bgr.shape[1]}x{bgr.shape[0]}, header says {size[0]}x{size[1]}")
+        name = f"frame_{k:06d}.png"
+        write_image(out / name, bgr[..., ::-1] if bgr.ndim == 3 else bgr)
+        panos.append(Panorama(index=len(panos), timestamp_s=t, file=name, frame_index=k))
+    return panos
