@@ -27,6 +27,8 @@ class AlignConfig(Section):
     tol: float = Field(1e-9, gt=0, description="IRLS convergence tolerance")
     scale_estimator: Literal["rms_ratio", "umeyama"] = Field(
         "rms_ratio", description="scale of the weighted similarity fit (see docs/method.md)")
+    min_points: int = Field(100, ge=3, description="fewer valid shared pixels fall back to aligning the shared poses")
+    max_points: int = Field(65536, ge=0, description="evenly spaced subsample of the valid shared pixels (0 = all)")
 
 
 class RepairConfig(Section):

@@ -1,0 +1,269 @@
+"""Sequential block alignment: a robust Sim(3) between adjacent blocks from their shared views.
+
+Paper §3.3 ("confidence-weighted pointmap alignment"); reference §4. Adjacent blocks predict the same
+shared views, so pixel (i, j) of a shared view is an exact correspondence: its point in the next block's
+frame (source) and in the previous block's frame (target). A weighted similarity fit (scale from the ratio
+of weighted RMS spreads, rotation by Kabsch) is refined by Huber IRLS. ``S_prev_next`` maps the next
+block's frame into the previous block's frame.
+
+Bad input never raises here: too few valid pixels or non-finite values fall back to aligning the shared
+views' camera poses (``method="poses"``), and if that is degenerate too, to the identity
+(``method="identity"``); both are reported with ``ok=False`` and a reason, so the pipeline can bridge
+the edge and say so.
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from rigor.backends.protocols import BlockPrediction
+from rigor.blocks import Block, shared_views
+from rigor.config.stages import AlignConfig
+from rigor.errors import RigorError
+from rigor.geometry.sim3 import Sim3, umeyama
+from rigor.geometry.so3 import proj_so3, rotation_angle_deg
+
+log = logging.getLogger(__name__)
+
+ROTATION_STEP_TOL_DEG = 0.1  # IRLS parameter-step convergence: rotation change below this (reference §4)
+MEDIAN_SAMPLES = 1 << 18  # evenly spaced confidences used for the threshold's medians
+MIN_POSE_SPREAD = 1e-9  # camera centres closer than this (block units) carry no scale information
+
+
+class AlignmentError(RigorError):
+    """A similarity fit is degenerate (no weight, no spread, non-finite values)."""
+
+
+@dataclass(frozen=True)
+class AlignResult:
+    """Outcome of aligning two blocks. ``S`` maps the source (next block) frame into the target
+    (previous block) frame; ``mean_error_m`` is the plain mean residual ``|dst - S src|`` over the used
+    points (block units, about metres), NaN where nothing was measured."""
+
+    S: Sim3
+    mean_error_m: float
+    n_points: int
+    iterations: int
+    method: Literal["points", "poses", "identity"]
+    ok: bool
+    reason: str
+
+    def to_json(self) -> dict:
+        err = self.mean_error_m if math.isfinite(self.mean_error_m) else None
+        return {"S": self.S.to_json(), "mean_error_m": err, "n_points": int(self.n_points),
+                "iterations": int(self.iterations), "method": self.method, "ok": bool(self.ok),
+                "reason": self.reason}
+
+
+def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,
+                  estimator: Literal["rms_ratio", "umeyama"] = "rms_ratio") -> Sim3:
+    """Weighted similarity with ``dst ≈ s R src + t``.
+
+    ``src``, ``dst``: (M, 3) float, ``w``: (M,) >= 0. ``rms_ratio`` (reference §4, default): ``s`` = ratio of
+    the weighted RMS spreads about the weighted means, then Kabsch rotation of the scaled centred source
+    onto the centred target. ``umeyama``: the least-squares scale (rigor.geometry.sim3.umeyama).
+    Raises :class:`AlignmentError` on zero/non-finite weight or a source without spread.
+    """
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)
+    if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 3 or w.shape != src.shape[:1]:
+        raise AlignmentError(f"weighted_sim3 needs (M,3), (M,3), (M,), got {src.shape}, {dst.shape}, {w.shape}")
+    W = float(w.sum())
+    if len(src) < 3 or not math.isfinite(W) or W <= 0:
+        raise AlignmentError(f"weighted_sim3 needs >= 3 points with positive weight (got {len(src)}, sum {W})")
+    if estimator == "umeyama":
+        try:
+            S = umeyama(src, dst, w)
+        except ValueError as e:  # pragma: no cover - guarded above
+            raise AlignmentError(str(e)) from e
+        return _checked(S)
+    if estimator != "rms_ratio":
+        raise AlignmentError(f"unknown scale estimator {estimator!r}; use 'rms_ratio' or 'umeyama'")
+    wn = w / W
+    mu_s, mu_d = wn @ src, wn @ dst
+    xs, xd = src - mu_s, dst - mu_d
+    var_s = float(wn @ np.einsum("ij,ij->i", xs, xs))
+    var_d = float(wn @ np.einsum("ij,ij->i", xd, xd))
+    if not var_s > 0 or not var_d > 0:
+        raise AlignmentError(f"weighted_sim3: degenerate point spread (var_src={var_s}, var_dst={var_d})")
+    s = math.sqrt(var_d / var_s)
+    H = (xs * wn[:, None]).T @ xd  # sum w (src - mu_s)(dst - mu_d)^T, 3x3 (the scale does not change R)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0])
+    R = Vt.T @ D @ U.T
+    return _checked(Sim3(s, R, mu_d - s * R @ mu_s))
+
+
+def _checked(S: Sim3) -> Sim3:
+    if not (math.isfinite(S.s) and S.s > 0 and np.all(np.isfinite(S.R)) and np.all(np.isfinite(S.t))):
+        raise AlignmentError(f"similarity fit is not finite (s={S.s})")
+    return S
+
+
+def _residuals(S: Sim3, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """|dst - S src| per point (M,); a contiguous (3, 3) operand keeps numpy on its fast matmul path."""
+    diff = dst - src @ np.ascontiguousarray((S.s * S.R).T) - S.t
+    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+
+
+def _huber_energy(r: np.ndarray, wn: np.ndarray, delta: float) -> float:
+    rho = np.where(r <= delta, 0.5 * r * r, delta * (r - 0.5 * delta))
+    return float(wn @ rho)
+
+
+def irls_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray, cfg: AlignConfig) -> AlignResult:
+    """Huber IRLS around :func:`weighted_sim3` (reference §4: delta, max_iters, tol).
+
+    Each iteration reweights by ``h = 1`` if ``r <= delta`` else ``delta / r`` and refits. It stops when
+    the step is tiny (``|ds| + |dt| < tol`` and rotation change < 0.1°) or the Huber energy changes by less
+    than ``tol x E``. Unlike the reference, which discards the final refit, the returned estimate is the
+    iterate with the lowest Huber energy (the last one unless the non-least-squares rms-ratio step
+    increased it). Raises :class:`AlignmentError` if the initial fit is degenerate.
+    """
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    w = np.asarray(w, dtype=np.float64)
+    S = weighted_sim3(src, dst, w, cfg.scale_estimator)
+    wn = w / w.sum()
+    r = _residuals(S, src, dst)
+    E = _huber_energy(r, wn, cfg.huber_delta_m)
+    best_S, best_E, best_r = S, E, r
+    iters = 0
+    for iters in range(1, cfg.max_iters + 1):
+        h = np.where(r <= cfg.huber_delta_m, 1.0, cfg.huber_delta_m / np.maximum(r, 1e-300))
+        try:
+            S_new = weighted_sim3(src, dst, w * h, cfg.scale_estimator)
+        except AlignmentError:
+            break  # reweighting emptied the fit: keep the best estimate so far
+        r_new = _residuals(S_new, src, dst)
+        E_new = _huber_energy(r_new, wn, cfg.huber_delta_m)
+        step = abs(S_new.s - S.s) + float(np.linalg.norm(S_new.t - S.t))
+        small = step < cfg.tol and float(rotation_angle_deg(S.R, S_new.R)) < ROTATION_STEP_TOL_DEG
+        converged = small or abs(E_new - E) < cfg.tol * E
+        S, r, E = S_new, r_new, E_new
+        if E < best_E:
+            best_S, best_E, best_r = S, E, r
+        if converged:
+            break
+    return AlignResult(best_S, float(best_r.mean()), len(src), iters, "points", True, "")
+
+
+def block_correspondences(pred_prev: BlockPrediction, prev: Block, pred_next: BlockPrediction,
+                          nxt: Block, cfg: AlignConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixel correspondences of the shared views (reference §4).
+
+    Returns ``src`` (M, 3) float64 points in the next block's frame, ``dst`` (M, 3) the same pixels in the
+    previous block's frame, ``w`` (M,) = sqrt(conf_prev conf_next). A pixel is used iff both confidences
+    exceed ``cfg.conf_ratio x min(median conf_prev, median conf_next)`` (medians over the shared views'
+    finite confidences), both depths are finite and positive and both points finite. With
+    ``cfg.max_points > 0`` an evenly spaced subset (in view-major, row-major order) of at most that many
+    used pixels is returned. Each side is back-projected with its own K and T_block_cam. Raises
+    :class:`AlignmentError` when the blocks share no view or their shared maps differ in size.
+    """
+    shared = shared_views(prev, nxt)
+    if len(shared) == 0:
+        raise AlignmentError(f"blocks {prev.index} and {nxt.index} share no view")
+    ip = slice(shared.start - prev.start, shared.stop - prev.start)  # views, not copies
+    jn = slice(shared.start - nxt.start, shared.stop - nxt.start)
+    if ip.stop > pred_prev.n_views or jn.stop > pred_next.n_views:
+        raise AlignmentError("a prediction has fewer views than its block")
+    c1, c2 = pred_prev.conf[ip], pred_next.conf[jn]
+    d1, d2 = pred_prev.depth[ip], pred_next.depth[jn]
+    if c1.shape != c2.shape or d1.shape != c1.shape or d2.shape != c2.shape:
+        raise AlignmentError(f"shared views differ in size: {d1.shape} vs {d2.shape}")
+    thr = cfg.conf_ratio * min(_median_conf(c1), _median_conf(c2))
+    with np.errstate(invalid="ignore"):
+        mask = (c1 > thr) & (c2 > thr) & (d1 > 0) & (d2 > 0) & (d1 < np.inf) & (d2 < np.inf)
+    flat = np.flatnonzero(mask)
+    if 0 < cfg.max_points < flat.size:
+        flat = flat[(np.arange(cfg.max_points, dtype=np.int64) * flat.size) // cfg.max_points]
+    v, r, c = np.unravel_index(flat, mask.shape)
+    src = _backproject_pixels(d2.reshape(-1)[flat], v, r, c, pred_next.K[jn], pred_next.T_block_cam[jn])
+    dst = _backproject_pixels(d1.reshape(-1)[flat], v, r, c, pred_prev.K[ip], pred_prev.T_block_cam[ip])
+    w = np.sqrt(c1.reshape(-1)[flat].astype(np.float64) * c2.reshape(-1)[flat].astype(np.float64))
+    good = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1) & np.isfinite(w)
+    return src[good], dst[good], w[good]
+
+
+def _median_conf(conf: np.ndarray) -> float:
+    """Median of the finite confidences; above MEDIAN_SAMPLES values, of an evenly spaced subset (the
+    median only scales a loose floor, and the exact one costs a partition of ~2.7 M values)."""
+    flat = conf.ravel()
+    if flat.size > MEDIAN_SAMPLES:
+        flat = flat[(np.arange(MEDIAN_SAMPLES, dtype=np.int64) * flat.size) // MEDIAN_SAMPLES]
+    flat = flat[np.isfinite(flat)]
+    if flat.size == 0:
+        raise AlignmentError("shared views have no finite confidence")
+    return float(np.median(flat))
+
+
+def _backproject_pixels(d: np.ndarray, v: np.ndarray, r: np.ndarray, c: np.ndarray, K: np.ndarray,
+                        T: np.ndarray) -> np.ndarray:
+    """Block-frame points (M, 3) of pixels (row r, column c) of views v (sorted) with z-depths d.
+
+    Same formula as rigor.geometry.camera.backproject_depth (``X = R K^-1 [u, v, 1] d + c``), evaluated
+    only at the used pixels, with per-view K (V, 3, 3) and camera-to-block T (V, 4, 4).
+    """
+    out = np.empty((len(d), 3))
+    bounds = np.searchsorted(v, np.arange(len(K) + 1))
+    for k in range(len(K)):
+        sl = slice(bounds[k], bounds[k + 1])
+        if sl.start == sl.stop:
+            continue
+        pix = np.stack([c[sl], r[sl], np.ones(sl.stop - sl.start)], axis=1).astype(np.float64)
+        A = np.ascontiguousarray((T[k, :3, :3] @ np.linalg.inv(K[k])).T)  # R K^-1, one 3x3 per view
+        out[sl] = (pix * d[sl].astype(np.float64)[:, None]) @ A + T[k, :3, 3]
+    return out
+
+
+def pose_sim3(T_dst: np.ndarray, T_src: np.ndarray) -> Sim3:
+    """Similarity mapping the ``T_src`` poses' frame into the ``T_dst`` poses' frame from V shared views.
+
+    ``T_dst``, ``T_src``: (V, 4, 4) camera-to-block poses of the same views. Rotation = chordal mean of
+    ``R_dst R_src^T``; scale = ratio of the RMS spreads of the camera centres (1 when the centres do not
+    spread, e.g. a single panorama); translation from the centroids. Needs no non-collinear centres,
+    unlike a centre-only Umeyama (a straight walk). Raises :class:`AlignmentError` when non-finite.
+    """
+    T_dst = np.asarray(T_dst, dtype=np.float64)
+    T_src = np.asarray(T_src, dtype=np.float64)
+    if not (np.all(np.isfinite(T_dst)) and np.all(np.isfinite(T_src))) or len(T_dst) == 0:
+        raise AlignmentError("shared-view poses are empty or not finite")
+    R_d, R_s = proj_so3(T_dst[:, :3, :3]), proj_so3(T_src[:, :3, :3])
+    R = proj_so3(np.sum(R_d @ np.swapaxes(R_s, -1, -2), axis=0))
+    c_d, c_s = T_dst[:, :3, 3], T_src[:, :3, 3]
+    mu_d, mu_s = c_d.mean(axis=0), c_s.mean(axis=0)
+    sd = math.sqrt(float(np.mean(np.sum((c_d - mu_d) ** 2, axis=1))))
+    ss = math.sqrt(float(np.mean(np.sum((c_s - mu_s) ** 2, axis=1))))
+    s = sd / ss if sd > MIN_POSE_SPREAD and ss > MIN_POSE_SPREAD else 1.0
+    return _checked(Sim3(s, R, mu_d - s * R @ mu_s))
+
+
+def align_blocks(pred_prev: BlockPrediction, prev: Block, pred_next: BlockPrediction, nxt: Block,
+                 cfg: AlignConfig) -> AlignResult:
+    """``S_prev_next`` (next block frame -> previous block frame) from the shared views; never raises on
+    bad predictions (see module docstring). ``ok`` is True only for a point-based fit."""
+    try:
+        src, dst, w = block_correspondences(pred_prev, prev, pred_next, nxt, cfg)
+        if len(src) < cfg.min_points:
+            raise AlignmentError(f"only {len(src)} valid shared pixels (< {cfg.min_points})")
+        return irls_sim3(src, dst, w, cfg)
+    except (AlignmentError, np.linalg.LinAlgError, ValueError) as e:
+        why = f"point alignment failed: {e}"
+    log.warning("blocks %d-%d: %s; falling back to shared-view poses", prev.index, nxt.index, why)
+    shared = shared_views(prev, nxt)
+    ip = np.arange(shared.start, shared.stop) - prev.start
+    jn = np.arange(shared.start, shared.stop) - nxt.start
+    try:
+        S = pose_sim3(pred_prev.T_block_cam[ip], pred_next.T_block_cam[jn])
+        c_err = np.linalg.norm(pred_prev.T_block_cam[ip, :3, 3] - S.apply(pred_next.T_block_cam[jn, :3, 3]),
+                               axis=1)
+        return AlignResult(S, float(c_err.mean()), len(ip), 0, "poses", False, why + "; aligned camera poses")
+    except (AlignmentError, np.linalg.LinAlgError, ValueError, IndexError) as e:
+        why = f"{why}; pose alignment failed: {e}"
+    log.warning("blocks %d-%d: %s; using the identity", prev.index, nxt.index, why)
+    return AlignResult(Sim3.identity(), float("nan"), 0, 0, "identity", False, why + "; identity used")
