@@ -4,7 +4,7 @@ Shapes: N views per call, (H, W) the rendered view size, (h, w) the predictor's 
 
 | call | input | output |
 |---|---|---|
-| ``Predictor.predict(views)`` | N ``ViewInput`` | ``BlockPrediction``: depth (N,h,w) f32, conf (N,h,w) f32 >= 0, K (N,3,3) f64 at (h,w), T_block_cam (N,4,4) f64 camera-to-block, images (N,h,w,3) u8 |
+| ``Predictor.predict(views, masks=None)`` | N ``ViewInput`` (+ (N,H,W) bool masks) | ``BlockPrediction``: depth (N,h,w) f32, conf (N,h,w) f32 >= 0, K (N,3,3) f64 at (h,w), T_block_cam (N,4,4) f64 camera-to-block, images (N,h,w,3) u8 |
 | ``Descriptor.describe(images)`` | (N,H,W,3) u8 | (N,D) f32, rows L2-normalised |
 | ``Masker.mask(views)`` | N ``ViewInput`` | (N,H,W) bool, True = suppress |
 
@@ -76,7 +76,10 @@ class Predictor(Protocol):
         """JSON description that enters cache keys: kind, model, weights sha256, settings."""
         ...
 
-    def predict(self, views: Sequence[ViewInput]) -> BlockPrediction: ...
+    def predict(self, views: Sequence[ViewInput], masks: np.ndarray | None = None) -> BlockPrediction:
+        """``masks`` (N, H, W) bool at the view size, True = suppress: zero the confidence there (the RGB
+        handed to the network is never masked)."""
+        ...
 
 
 @runtime_checkable

@@ -52,6 +52,8 @@ class GroundedSamConfig(Section):
     text_threshold: float = Field(0.3, description="text score threshold")
     close_radius_px: int = Field(3, ge=0, description="morphological close radius")
     dilate_radius_px: int = Field(5, ge=0, description="dilation radius")
+    detector_short_side_px: int = Field(800, ge=16, description="Grounding DINO input: shorter side resized to this")
+    detector_max_side_px: int = Field(1333, ge=16, description="Grounding DINO input: longer side capped at this")
     device: str = Field("auto", description="auto | cpu | cuda")
 
 
