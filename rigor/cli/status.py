@@ -1,13 +1,85 @@
-"""`rigor status`: not built yet (placeholder until its issue lands)."""
+"""`rigor status DIR [--json]`: what a run did (or is doing), unit by unit, from its ``run.json``.
+
+Works while the run is still going: ``run.json`` is replaced atomically after every unit, and units still
+``pending`` or ``running`` are looked up in the artifact store, so work finished by another worker (or by
+a run that was killed after writing) shows as ``in store``.
+"""
 from __future__ import annotations
 
+import json
+import sys
+from typing import Any
+
 from rigor.errors import RigorError
+from rigor.io import runlog
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("status", help="(not built yet)")
+    p = sub.add_parser("status", help="show a run's stage units: executed / reused / pending / failed")
+    p.add_argument("dir", help="run output directory (the one holding run.json)")
+    p.add_argument("--json", action="store_true", help="machine-readable output with the same content")
+    p.add_argument("--store", default=None, help="artifact store URL (default: the one run.json names)")
     p.set_defaults(func=run)
 
 
+def status_report(run_dir: str, store_url: str | None = None) -> dict[str, Any]:
+    """The status of a run directory as a plain dict: run fields, units (with ``in_store``), totals."""
+    record = runlog.load(run_dir)
+    store = _open_store(store_url or record.store)
+    units = []
+    for unit in record.units:
+        row = unit.model_dump(mode="json")
+        if unit.status in ("pending", "running") and store is not None and unit.key:
+            try:
+                row["in_store"] = store.exists(unit.kind, unit.key)
+            except RigorError:
+                row["in_store"] = False
+        units.append(row)
+    totals = record.totals()
+    totals["in_store"] = sum(1 for u in units if u.get("in_store"))
+    return {"dir": run_dir, "status": record.status, "capture": record.capture,
+            "input_digest": record.input_digest, "store": store_url or record.store,
+            "started": record.started, "finished": record.finished, "error": record.error,
+            "versions": record.versions, "units": units, "totals": totals}
+
+
+def _open_store(url: str | None):
+    if not url:
+        return None
+    from rigor.io.store import ArtifactStore  # zarr/fsspec only when a store is named
+
+    try:
+        return ArtifactStore(url)
+    except RigorError:
+        return None
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """Human table: unit, stage, status, seconds, key[:12], then the totals line."""
+    rows = [("unit", "stage", "status", "seconds", "key")]
+    for u in report["units"]:
+        status = u["status"] + (" (in store)" if u.get("in_store") else "")
+        secs = f"{u['seconds']:.2f}" if u.get("seconds") is not None else "-"
+        rows.append((u["name"], u["stage"], status, secs, (u["key"] or "-")[:12]))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    lines = [f"run {report['dir']}: {report['status']}  capture {report['capture'] or '-'}  "
+             f"started {report['started']}" + (f"  finished {report['finished']}" if report["finished"] else "")]
+    lines += ["  ".join(c.ljust(w) if i != 3 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+              for r in rows]
+    t = report["totals"]
+    lines.append(f"total {len(report['units'])}: executed {t['executed']}, reused {t['reused']}, "
+                 f"running {t['running']}, pending {t['pending']} ({t['in_store']} in store), "
+                 f"failed {t['failed']}")
+    if report["error"]:
+        lines.append(f"error: {report['error']}")
+    return "\n".join(lines)
+
+
 def run(args) -> int:
-    raise RigorError("'rigor status' is not built yet")
+    report = status_report(args.dir, args.store)
+    if args.json:
+        json.dump(report, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+    else:
+        print(format_table(report))
+    return 1 if report["status"] == "failed" or report["totals"]["failed"] else 0

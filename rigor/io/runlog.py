@@ -1,0 +1,181 @@
+"""The run record ``OUT/run.json``: provenance of a run and, per stage unit, executed / reused / failed.
+
+The file is rewritten atomically (temporary file + ``os.replace``) after every change, so ``rigor status``
+can read it at any moment of a running flow. One process owns a RunLog (the flow process); it is safe for
+the threads of a ``ThreadPoolTaskRunner``. Workers in other processes report back to that process instead
+of writing the file themselves.
+
+Unit statuses: ``pending`` (planned), ``running`` (started), ``executed`` (computed now), ``reused`` (found
+complete in the artifact store or Prefect's cache), ``failed`` (raised; ``error`` says why).
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import threading
+import time
+from collections.abc import Iterable, Iterator
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from rigor.errors import OutputDirError
+
+RUN_FORMAT = "rigor.run/1"
+Status = Literal["pending", "running", "executed", "reused", "failed"]
+STATUSES: tuple[str, ...] = ("executed", "reused", "running", "pending", "failed")
+
+
+def utc_now() -> str:
+    """Current time as an ISO-8601 UTC string (second resolution is not enough for units: keep ms)."""
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds")
+
+
+def installed_versions(names: Iterable[str] = ("rigor", "numpy", "torch", "zarr", "prefect")) -> dict[str, str]:
+    """Versions of installed distributions from their metadata (imports nothing), plus Python's."""
+    out = {"python": platform.python_version()}
+    for name in names:
+        with contextlib.suppress(metadata.PackageNotFoundError):
+            out[name] = metadata.version(name)
+    return out
+
+
+class UnitRecord(BaseModel):
+    """One stage unit of a run, e.g. ``predict/block-0003``."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(description="unit name: '<stage>/<item>' or just '<stage>'")
+    stage: str = Field(description="stage name (the part of name before '/')")
+    key: str = Field(description="content key of the unit's output artifact")
+    kind: str = Field(description="artifact kind in the store (usually the stage name)")
+    status: Status = Field(default="pending", description="pending | running | executed | reused | failed")
+    seconds: float | None = Field(default=None, description="wall time of the unit, s")
+    started: str | None = Field(default=None, description="ISO UTC time the unit started")
+    finished: str | None = Field(default=None, description="ISO UTC time the unit finished")
+    error: str | None = Field(default=None, description="one-line error when failed")
+
+
+class RunRecord(BaseModel):
+    """The whole ``run.json``."""
+
+    model_config = ConfigDict(extra="forbid")
+    format: str = Field(default=RUN_FORMAT, description="file format id")
+    capture: str = Field(default="", description="capture path or URL as given")
+    input_digest: str = Field(default="", description="content digest of the capture")
+    config: dict[str, Any] = Field(default_factory=dict, description="effective config (model_dump)")
+    versions: dict[str, str] = Field(default_factory=dict, description="package versions")
+    backends: dict[str, Any] = Field(default_factory=dict, description="backend identity dicts by role")
+    store: str | None = Field(default=None, description="artifact store URL")
+    status: Literal["running", "completed", "failed"] = Field(default="running", description="run status")
+    started: str = Field(default_factory=utc_now, description="ISO UTC start")
+    finished: str | None = Field(default=None, description="ISO UTC end")
+    error: str | None = Field(default=None, description="why the run failed")
+    units: list[UnitRecord] = Field(default_factory=list, description="stage units in plan order")
+
+    def totals(self) -> dict[str, int]:
+        """Count of units per status (every status present, zero if none)."""
+        counts = dict.fromkeys(STATUSES, 0)
+        for unit in self.units:
+            counts[unit.status] += 1
+        return counts
+
+
+def load(path: str | os.PathLike) -> RunRecord:
+    """Read a ``run.json`` (or the one inside a run directory)."""
+    p = Path(path)
+    p = p if p.suffix == ".json" else p / "run.json"
+    try:
+        return RunRecord.model_validate_json(p.read_text())
+    except FileNotFoundError:
+        raise OutputDirError(f"{p} not found: is {p.parent} a rigor run directory?") from None
+    except ValueError as exc:
+        raise OutputDirError(f"{p} is not a valid run record ({exc.__class__.__name__}); "
+                             "was it written by rigor?") from exc
+
+
+class _UnitHandle:
+    """Yielded by :meth:`RunLog.track`; set ``executed`` to False when the unit was reused."""
+
+    def __init__(self) -> None:
+        self.executed = True
+
+
+class RunLog:
+    """Writes ``run.json`` for one run. Construct it with the run's provenance; it writes at once."""
+
+    def __init__(self, path: str | os.PathLike, **fields: Any) -> None:
+        p = Path(path)
+        self.path = p / "run.json" if p.suffix != ".json" else p
+        self.record = RunRecord(**fields)
+        self._lock = threading.RLock()
+        self._t0: dict[str, float] = {}
+        self._write()
+
+    def _write(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+        tmp.write_text(json.dumps(self.record.model_dump(mode="json"), indent=1))
+        os.replace(tmp, self.path)
+
+    def _unit(self, name: str, key: str | None = None, kind: str | None = None) -> UnitRecord:
+        for unit in self.record.units:
+            if unit.name == name:
+                if key:
+                    unit.key = key
+                return unit
+        stage = name.split("/", 1)[0]
+        unit = UnitRecord(name=name, stage=stage, key=key or "", kind=kind or stage)
+        self.record.units.append(unit)
+        return unit
+
+    def set_pending(self, units: Iterable[tuple[str, str] | tuple[str, str, str]]) -> None:
+        """Declare the planned units ``(name, key[, kind])`` in order; finished ones keep their status."""
+        with self._lock:
+            for item in units:
+                name, key, kind = (*item, None)[:3]
+                unit = self._unit(name, key, kind)
+                if unit.status in ("failed", "running"):
+                    unit.status = "pending"
+            self._write()
+
+    def start_unit(self, name: str, key: str, kind: str | None = None) -> None:
+        """Mark ``name`` running (creates it if it was not planned)."""
+        with self._lock:
+            unit = self._unit(name, key, kind)
+            unit.status, unit.started, unit.finished, unit.error = "running", utc_now(), None, None
+            self._t0[name] = time.perf_counter()
+            self._write()
+
+    def finish_unit(self, name: str, status: Status = "executed", seconds: float | None = None,
+                    error: str | None = None) -> None:
+        """Record the end of ``name``: executed | reused | failed; ``seconds`` defaults to since start."""
+        with self._lock:
+            unit = self._unit(name)
+            t0 = self._t0.pop(name, None)
+            unit.status, unit.finished, unit.error = status, utc_now(), error
+            unit.seconds = seconds if seconds is not None else (
+                round(time.perf_counter() - t0, 4) if t0 is not None else None)
+            self._write()
+
+    @contextlib.contextmanager
+    def track(self, name: str, key: str, kind: str | None = None) -> Iterator[_UnitHandle]:
+        """``with log.track(name, key) as u: ref, u.executed = store.compute_or_reuse(...)``."""
+        handle = _UnitHandle()
+        self.start_unit(name, key, kind)
+        try:
+            yield handle
+        except BaseException as exc:
+            self.finish_unit(name, "failed", error=f"{type(exc).__name__}: {exc}"[:500])
+            raise
+        self.finish_unit(name, "executed" if handle.executed else "reused")
+
+    def finish_run(self, status: Literal["completed", "failed"] = "completed", error: str | None = None) -> None:
+        """Close the record."""
+        with self._lock:
+            self.record.status, self.record.finished, self.record.error = status, utc_now(), error
+            self._write()
