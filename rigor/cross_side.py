@@ -1,0 +1,134 @@
+"""Dense cross-side agreement of a joint loop prediction (paper §3.4; reference §7 item 5).
+
+Both sides' points are in the joint frame J, with **no registration** between them: a joint prediction
+supplies the shared frame, whereas ICP could force distinct look-alike corridors to agree. Per side:
+deterministic even preselection, confidence filter and quantile, voxels (highest confidence wins), even cap.
+Then nearest neighbours both ways (exact, cKDTree): overlap fractions, mutual pairs, trimmed RMSE, median.
+Distances are in the joint frame's units (about metres for a metric predictor).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from rigor.config.stages import CrossSideConfig
+
+
+@dataclass(frozen=True)
+class CrossSideResult:
+    """Diagnostics of the cross-side check; ``status`` "ok", "insufficient_points" or "not_run".
+    Float fields are NaN when not computed; ``to_json`` writes them as null, in this field order."""
+
+    status: str
+    n_candidates_a: int = 0
+    n_candidates_b: int = 0
+    n_points_a: int = 0
+    n_points_b: int = 0
+    overlap_ab: float = math.nan
+    overlap_ba: float = math.nan
+    mutual_count: int = 0
+    mutual_rmse_m: float = math.nan
+    mutual_median_m: float = math.nan
+    symmetric_rmse_m: float = math.nan
+    directed_rmse_ab_m: float = math.nan
+    directed_rmse_ba_m: float = math.nan
+
+    @staticmethod
+    def not_run() -> "CrossSideResult":
+        return CrossSideResult("not_run")
+
+    def to_json(self) -> dict:
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = None if isinstance(v, float) and not math.isfinite(v) else v
+        return out
+
+    @staticmethod
+    def from_json(d: dict) -> "CrossSideResult":
+        kw = {}
+        for f in fields(CrossSideResult):
+            if f.name in d:
+                v = d[f.name]
+                kw[f.name] = math.nan if v is None else (float(v) if f.type == "float" else v)
+        return CrossSideResult(**kw)
+
+
+def even_indices(n: int, limit: int) -> np.ndarray:
+    """Evenly spaced indices ``i * n // limit`` for i < limit (all of 0..n-1 if n <= limit)."""
+    if n <= limit:
+        return np.arange(n)
+    return np.arange(limit, dtype=np.int64) * n // limit
+
+
+def select_side(points: np.ndarray, conf: np.ndarray, cfg: CrossSideConfig) -> tuple[np.ndarray, int]:
+    """One side's point set: (M, 3) float64 (M <= cfg.max_points) and the preselected candidate count.
+
+    ``points`` (N, 3) in J, ``conf`` (N,) float."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    conf = np.asarray(conf, dtype=np.float64).reshape(-1)
+    idx = even_indices(len(points), cfg.max_points * cfg.preselect_factor)
+    p, c = points[idx], conf[idx]
+    ok = np.isfinite(p).all(axis=1) & np.isfinite(c) & (c > cfg.min_confidence)
+    p, c = p[ok], c[ok]
+    if len(c) == 0:
+        return p, len(idx)
+    keep = c >= np.quantile(c, cfg.confidence_quantile)
+    p, c = p[keep], c[keep]
+    vox = np.floor(p / cfg.voxel_m).astype(np.int64)
+    order = np.lexsort((-c, vox[:, 2], vox[:, 1], vox[:, 0]))  # voxels lexicographic, best conf first
+    v_sorted = vox[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(v_sorted[1:] != v_sorted[:-1], axis=1)
+    p = p[order[first]]
+    return p[even_indices(len(p), cfg.max_points)], len(idx)
+
+
+def _trimmed_rmse(d: np.ndarray, q: float) -> float:
+    if len(d) == 0:
+        return math.nan
+    d = d[d <= np.quantile(d, q)]
+    return float(np.sqrt(np.mean(d * d)))
+
+
+def cross_side_check(points_a: np.ndarray, conf_a: np.ndarray, points_b: np.ndarray, conf_b: np.ndarray,
+                     cfg: CrossSideConfig) -> CrossSideResult:
+    """Agreement of the two sides of a joint prediction, both in the joint frame J.
+
+    ``points_*`` (N, 3) float, ``conf_*`` (N,) float (flattened point maps; masked pixels have conf 0).
+    Fewer than ``cfg.min_points`` selected points on a side gives status "insufficient_points"."""
+    pa, na = select_side(points_a, conf_a, cfg)
+    pb, nb = select_side(points_b, conf_b, cfg)
+    counts = dict(n_candidates_a=na, n_candidates_b=nb, n_points_a=len(pa), n_points_b=len(pb))
+    if len(pa) < cfg.min_points or len(pb) < cfg.min_points:
+        return CrossSideResult("insufficient_points", **counts)
+    d_ab, i_ab = cKDTree(pb).query(pa, k=1)
+    d_ba, i_ba = cKDTree(pa).query(pb, k=1)
+    mutual = i_ba[i_ab] == np.arange(len(pa))
+    dm = d_ab[mutual]
+    return CrossSideResult(
+        "ok", **counts,
+        overlap_ab=float(np.mean(d_ab <= cfg.overlap_distance_m)),
+        overlap_ba=float(np.mean(d_ba <= cfg.overlap_distance_m)),
+        mutual_count=int(mutual.sum()),
+        mutual_rmse_m=_trimmed_rmse(dm, cfg.trim_quantile),
+        mutual_median_m=float(np.median(dm)) if len(dm) else math.nan,
+        symmetric_rmse_m=_trimmed_rmse(np.concatenate([d_ab, d_ba]), cfg.trim_quantile),
+        directed_rmse_ab_m=_trimmed_rmse(d_ab, cfg.trim_quantile),
+        directed_rmse_ba_m=_trimmed_rmse(d_ba, cfg.trim_quantile))
+
+
+def passes(result: CrossSideResult, cfg: CrossSideConfig) -> list[str]:
+    """Reasons the check fails, in a fixed order (empty = pass). Non-"ok" data fails closed with
+    ``cross_side_data``; NaN metrics fail their test."""
+    if result.status != "ok":
+        return ["cross_side_data"]
+    checks = [("cross_side_mutual_count", result.mutual_count >= cfg.min_mutual),
+              ("cross_side_mutual_rmse", result.mutual_rmse_m <= cfg.max_mutual_rmse_m),
+              ("cross_side_mutual_median", result.mutual_median_m <= cfg.max_mutual_median_m),
+              ("cross_side_overlap_ab", result.overlap_ab >= cfg.min_overlap),
+              ("cross_side_overlap_ba", result.overlap_ba >= cfg.min_overlap)]
+    return [name for name, ok in checks if not ok]

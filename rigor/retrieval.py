@@ -1,0 +1,312 @@
+"""Loop retrieval: capture-cyclic four-view scoring (paper §3.4, eq. 2) and the legacy single-view search.
+
+Descriptors: ``desc`` (P, 4, D) float32, one L2-normalised row per view, view v of panorama t at global view id
+``g = 4 t + v``. For panoramas t < s, ``M(v, u) = <z_t^v, z_s^u>`` and the shift-q diagonal is
+``m_q[v] = M(v, (v + q) mod 4)``; q* maximises (mean, median) of the diagonal.
+
+Memory: the cyclic search never forms the (4P, 4P) similarity matrix. It walks panorama blocks of
+``cfg.block_rows`` views, one GEMM per block pair, so memory is O(P·4·D + block_rows²).
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from typing import Iterator
+
+import numpy as np
+
+from rigor.config.stages import RetrievalConfig
+from rigor.errors import RigorError
+
+log = logging.getLogger(__name__)
+
+VIEWS = 4
+_V = np.arange(VIEWS)
+_SHIFT_U = (_V[None, :] + _V[:, None]) % VIEWS  # [q, v] -> u = (v + q) mod 4
+
+
+@dataclass(frozen=True)
+class LoopCandidate:
+    """A retrieved panorama pair. ``pano_a`` < ``pano_b`` (earlier, later); ``view_a``/``view_b`` are the
+    representative views (global ids ``4 pano + view``); ``shift`` the cyclic shift q* (single-view mode:
+    ``(view_b - view_a) mod 4``); ``score`` the diagonal mean (single-view: the image similarity);
+    ``view_scores`` the four values of the selected diagonal; ``mode`` "cyclic" or "single_view"."""
+
+    pano_a: int
+    pano_b: int
+    view_a: int
+    view_b: int
+    shift: int
+    score: float
+    view_scores: tuple[float, float, float, float]
+    mode: str
+
+    @property
+    def global_view_a(self) -> int:
+        return VIEWS * self.pano_a + self.view_a
+
+    @property
+    def global_view_b(self) -> int:
+        return VIEWS * self.pano_b + self.view_b
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["view_scores"] = [float(x) for x in self.view_scores]
+        return d
+
+    @staticmethod
+    def from_json(d: dict) -> "LoopCandidate":
+        return LoopCandidate(int(d["pano_a"]), int(d["pano_b"]), int(d["view_a"]), int(d["view_b"]),
+                             int(d["shift"]), float(d["score"]), tuple(float(x) for x in d["view_scores"]),
+                             str(d["mode"]))
+
+
+def _check_desc(desc: np.ndarray) -> np.ndarray:
+    desc = np.asarray(desc)
+    if desc.ndim != 3 or desc.shape[1] != VIEWS:
+        raise RigorError(f"cyclic retrieval needs descriptors of shape (P, 4, D), got {desc.shape}; "
+                         "describe all four views of every panorama")
+    return np.ascontiguousarray(desc, dtype=np.float32)
+
+
+def _block_similarity(desc: np.ndarray, t0: int, t1: int, s0: int, s1: int) -> np.ndarray:
+    """M for panoramas [t0, t1) x [s0, s1) from one GEMM: (bt, 4 v, bs, 4 u) float32 (a view, no copy)."""
+    A = desc[t0:t1].reshape(-1, desc.shape[2])
+    B = desc[s0:s1].reshape(-1, desc.shape[2])
+    return (A @ B.T).reshape(t1 - t0, VIEWS, s1 - s0, VIEWS)
+
+
+def _diagonal_means(M: np.ndarray) -> np.ndarray:
+    """Means of the four shift diagonals from strided slices: M (bt, 4, bs, 4) -> (bt, bs, 4 q).
+    Any non-finite entry on a diagonal makes its mean non-finite."""
+    out = np.empty((M.shape[0], M.shape[2], VIEWS), dtype=np.float32)
+    for q in range(VIEWS):
+        acc = M[:, 0, :, q].copy()
+        for v in range(1, VIEWS):
+            acc += M[:, v, :, (v + q) % VIEWS]
+        out[..., q] = acc * (1.0 / VIEWS)
+    return out
+
+
+def _block_diagonals(desc: np.ndarray, t0: int, t1: int, s0: int, s1: int) -> np.ndarray:
+    """Shift diagonals of panoramas [t0, t1) x [s0, s1): (bt, bs, 4 q, 4 v) float32, one GEMM."""
+    M = _block_similarity(desc, t0, t1, s0, s1).transpose(0, 2, 1, 3)  # [t, s, v, u]
+    return M[:, :, _V[None, :], _SHIFT_U]  # [t, s, q, v]
+
+
+def _best_shift(diag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q* by the largest (mean, median) tuple. diag (..., 4 q, 4 v) -> (q*, mean, values) of the best row."""
+    mean = diag.mean(axis=-1)
+    srt = np.sort(diag, axis=-1)
+    median = 0.5 * (srt[..., 1] + srt[..., 2])
+    tied = mean == mean.max(axis=-1, keepdims=True)
+    q = np.argmax(np.where(tied, median, -np.inf), axis=-1)
+    vals = np.take_along_axis(diag, q[..., None, None], axis=-2)[..., 0, :]
+    return q, np.take_along_axis(mean, q[..., None], axis=-1)[..., 0], vals
+
+
+def _pano_blocks(start: int, stop: int, size: int) -> Iterator[tuple[int, int]]:
+    for a in range(start, stop, size):
+        yield a, min(a + size, stop)
+
+
+def cyclic_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
+    """Capture-cyclic loop candidates (paper eq. 2), after capture-level NMS, best first.
+
+    ``desc`` (P, 4, D) float32, rows L2-normalised. Pairs t < s with ``s - t > cfg.min_gap_panoramas`` are
+    kept if the best diagonal's mean exceeds ``mean_threshold`` and at least ``min_support_views`` of its
+    values reach ``min_view_score``. A pair with any non-finite similarity is skipped (fail closed).
+    """
+    desc = _check_desc(desc)
+    P = desc.shape[0]
+    bp = max(1, cfg.block_rows // VIEWS)
+    found: list[tuple] = []
+    for t0, t1 in _pano_blocks(0, P, bp):
+        for s0, s1 in _pano_blocks(t0 + cfg.min_gap_panoramas + 1, P, bp):
+            M = _block_similarity(desc, t0, t1, s0, s1)
+            # Cheap screen on the best diagonal mean (NaN fails it), then the exact test on survivors only.
+            best = _diagonal_means(M).max(axis=-1)
+            gap = np.arange(s0, s1)[None, :] - np.arange(t0, t1)[:, None]
+            ii, jj = np.nonzero((best > cfg.mean_threshold) & (gap > cfg.min_gap_panoramas))
+            Ms = M[ii, :, jj, :]  # (n, 4 v, 4 u) survivors only
+            q, mean, vals = _best_shift(Ms[:, _V[None, :], _SHIFT_U])
+            ok = (np.isfinite(Ms).all(axis=(1, 2)) & (mean > cfg.mean_threshold)
+                  & ((vals >= cfg.min_view_score).sum(axis=-1) >= cfg.min_support_views))
+            found += [(t0 + int(i), s0 + int(j), int(qq), float(m), v)
+                      for i, j, qq, m, v in zip(ii[ok], jj[ok], q[ok], mean[ok], vals[ok])]
+    cands = []
+    for t, s, q, mean, vals in found:
+        va = int(np.argmax(vals))  # the representative pair: the best entry of the selected diagonal
+        cands.append(LoopCandidate(t, s, va, (va + q) % VIEWS, q, mean, tuple(float(x) for x in vals), "cyclic"))
+    kept = capture_nms(cands, cfg.nms_panoramas)
+    log.info("cyclic retrieval: %d panoramas, %d candidates, %d after NMS", P, len(cands), len(kept))
+    return kept
+
+
+def _score_order(cands: list[LoopCandidate]) -> list[LoopCandidate]:
+    return sorted(cands, key=lambda c: (-c.score, c.pano_a, c.pano_b, c.view_a, c.view_b))
+
+
+def capture_nms(cands: list[LoopCandidate], radius: int) -> list[LoopCandidate]:
+    """Capture-level NMS: in score order, drop a pair if both ``|a - k_a| <= radius`` and
+    ``|b - k_b| <= radius`` for an already kept pair (k_a, k_b)."""
+    kept: list[LoopCandidate] = []
+    ka = np.empty(0, dtype=np.int64)
+    kb = np.empty(0, dtype=np.int64)
+    for c in _score_order(cands):
+        if np.any((np.abs(ka - c.pano_a) <= radius) & (np.abs(kb - c.pano_b) <= radius)):
+            continue
+        kept.append(c)
+        ka, kb = np.append(ka, c.pano_a), np.append(kb, c.pano_b)
+    return kept
+
+
+def _topk_neighbours(desc: np.ndarray, k: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k best inner-product neighbours of every row, self excluded: (N, k) indices and similarities."""
+    N = desc.shape[0]
+    k = min(k, N - 1)
+    idx = np.empty((N, k), dtype=np.int64)
+    sim = np.empty((N, k), dtype=np.float32)
+    for r0, r1 in _pano_blocks(0, N, rows):
+        S = desc[r0:r1] @ desc.T
+        S[~np.isfinite(S)] = -np.inf
+        S[np.arange(r1 - r0), np.arange(r0, r1)] = -np.inf  # never the image itself
+        part = np.argpartition(-S, k - 1, axis=1)[:, :k]
+        idx[r0:r1] = part
+        sim[r0:r1] = np.take_along_axis(S, part, axis=1)
+    return idx, sim
+
+
+def single_view_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
+    """Legacy single-view retrieval (DA3-Legacy): ``desc`` (N, D) float32 over global view ids (N = 4P).
+
+    For every image, its ``legacy_top_k`` nearest neighbours by inner product (self excluded) are accepted
+    if ``sim > legacy_threshold`` and ``|i - j| > legacy_min_gap_images``; pairs are deduplicated, sorted
+    by similarity and thinned by the reference's image NMS (radius ``legacy_nms_images``).
+    """
+    desc = np.ascontiguousarray(desc, dtype=np.float32)
+    if desc.ndim != 2 or desc.shape[0] < 2:
+        raise RigorError(f"single-view retrieval needs descriptors (N >= 2, D), got {desc.shape}")
+    N = desc.shape[0]
+    idx, sim = _topk_neighbours(desc, cfg.legacy_top_k, cfg.block_rows)
+    best: dict[tuple[int, int], float] = {}
+    ii, kk = np.nonzero((sim > cfg.legacy_threshold) & (np.abs(idx - np.arange(N)[:, None]) > cfg.legacy_min_gap_images))
+    for i, k in zip(ii, kk):
+        pair = (min(int(i), int(idx[i, k])), max(int(i), int(idx[i, k])))
+        best[pair] = max(best.get(pair, -np.inf), float(sim[i, k]))
+    order = sorted(best.items(), key=lambda kv: (-kv[1], kv[0]))
+    kept = _image_nms([p for p, _ in order], cfg.legacy_nms_images, N)
+    cands = [_single_view_candidate(desc, i, j, best[(i, j)]) for i, j in kept]
+    log.info("single-view retrieval: %d images, %d pairs, %d after NMS", N, len(order), len(cands))
+    return cands
+
+
+def _image_nms(pairs: list[tuple[int, int]], r: int, n: int) -> list[tuple[int, int]]:
+    """The reference's image NMS: keep a pair unless an endpoint is suppressed, then suppress
+    ``[i1 - r, min(i1 + r + 1, i2))`` and ``[max(i1 + 1, i2 - r), min(i2 + r + 1, n))``."""
+    suppressed = np.zeros(n, dtype=bool)
+    kept = []
+    for i1, i2 in pairs:
+        if suppressed[i1] or suppressed[i2]:
+            continue
+        kept.append((i1, i2))
+        suppressed[max(0, i1 - r):min(i1 + r + 1, i2)] = True
+        suppressed[max(i1 + 1, i2 - r):min(i2 + r + 1, n)] = True
+    return kept
+
+
+def _single_view_candidate(desc: np.ndarray, i: int, j: int, sim: float) -> LoopCandidate:
+    ta, va = divmod(i, VIEWS)
+    tb, vb = divmod(j, VIEWS)
+    q = (vb - va) % VIEWS
+    vals = (float(sim),) * VIEWS
+    if (tb + 1) * VIEWS <= desc.shape[0]:  # diagnostics: the whole diagonal through (va, vb)
+        A = desc[ta * VIEWS:(ta + 1) * VIEWS]
+        B = desc[tb * VIEWS:(tb + 1) * VIEWS]
+        vals = tuple(float(A[v] @ B[(v + q) % VIEWS]) for v in range(VIEWS))
+    return LoopCandidate(ta, tb, va, vb, q, float(sim), vals, "single_view")
+
+
+def retrieve(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
+    """Dispatch on ``cfg.mode``: (P, 4, D) descriptors -> candidates (none for mode "none")."""
+    if cfg.mode == "none":
+        return []
+    if cfg.mode == "single_view":
+        d = np.asarray(desc)
+        return single_view_candidates(d.reshape(-1, d.shape[-1]), cfg)
+    return cyclic_candidates(desc, cfg)
+
+
+# --- retrieval ablation (paper §4.3, "Capture-level cyclic retrieval"): pair scores and AP -------------
+
+def pair_scores(desc: np.ndarray, mode: str, block_rows: int = 1024) -> np.ndarray:
+    """(P, P) float64 panorama-pair scores: "cyclic" = max over shifts of the diagonal mean, "single_view" =
+    max over the 16 view pairs. Non-finite similarities give NaN. Computed in blocks of ``block_rows`` views."""
+    if mode not in ("cyclic", "single_view"):
+        raise RigorError(f"pair_scores mode must be 'cyclic' or 'single_view', got {mode!r}")
+    desc = _check_desc(desc)
+    P = desc.shape[0]
+    out = np.empty((P, P))
+    bp = max(1, block_rows // VIEWS)
+    for t0, t1 in _pano_blocks(0, P, bp):
+        for s0, s1 in _pano_blocks(0, P, bp):
+            diag = _block_diagonals(desc, t0, t1, s0, s1)  # the 16 values of a pair, arranged by shift
+            score = diag.mean(axis=-1).max(axis=-1) if mode == "cyclic" else diag.max(axis=(-1, -2))
+            score[~np.isfinite(diag).all(axis=(-1, -2))] = np.nan
+            out[t0:t1, s0:s1] = score
+    return out
+
+
+def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Non-interpolated AP of a ranking: mean over positives of the precision at their rank.
+
+    ``scores`` (M,) float (NaN ranks last), ``labels`` (M,) bool. Ties are broken by input order (stable).
+    Returns NaN when there is no positive."""
+    precision, recall, labels = _pr_curve(scores, labels)
+    if labels.sum() == 0:
+        return float("nan")
+    return float(precision[labels].sum() / labels.sum())
+
+
+def recall_at_precision(scores: np.ndarray, labels: np.ndarray, precision: float = 0.99) -> float:
+    """Highest recall over the ranking's cut-offs whose precision is >= ``precision`` (0 if none; NaN if no
+    positive)."""
+    prec, rec, labels = _pr_curve(scores, labels)
+    if labels.sum() == 0:
+        return float("nan")
+    ok = prec >= precision
+    return float(rec[ok].max()) if ok.any() else 0.0
+
+
+def _pr_curve(scores: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    s = np.asarray(scores, dtype=np.float64)
+    y = np.asarray(labels, dtype=bool)
+    if s.shape != y.shape or s.ndim != 1:
+        raise RigorError(f"scores and labels must be matching 1-D arrays, got {s.shape} and {y.shape}")
+    order = np.argsort(-np.where(np.isfinite(s), s, -np.inf), kind="stable")
+    y = y[order]
+    tp = np.cumsum(y)
+    precision = tp / np.arange(1, len(y) + 1)
+    recall = tp / max(int(y.sum()), 1)
+    return precision, recall, y
+
+
+def retrieval_pairs(positions: np.ndarray, min_gap: int = 80, pos_m: float = 1.5,
+                    neg_m: float = 3.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluable panorama pairs t < s with ``s - t >= min_gap``: positives within ``pos_m`` metres, negatives
+    beyond ``neg_m``; pairs in between are ignored. ``positions`` (P, 3) metres (ground-truth rig centres).
+    Returns (t, s, label) arrays."""
+    X = np.asarray(positions, dtype=np.float64)
+    t, s = np.triu_indices(len(X), k=max(min_gap, 1))
+    d = np.linalg.norm(X[t] - X[s], axis=1)
+    keep = (d <= pos_m) | (d >= neg_m)
+    return t[keep], s[keep], d[keep] <= pos_m
+
+
+def retrieval_ap(desc: np.ndarray, positions: np.ndarray, mode: str, min_gap: int = 80) -> dict:
+    """Pair AP and recall at 99 % precision of ``mode`` ("cyclic" | "single_view") on ground-truth labels.
+    ``desc`` (P, 4, D), ``positions`` (P, 3) metres. Returns ``{"ap", "recall_at_p99", "n_pos", "n_neg"}``."""
+    t, s, y = retrieval_pairs(positions, min_gap)
+    sc = pair_scores(desc, mode)[t, s]
+    return {"ap": average_precision(sc, y), "recall_at_p99": recall_at_precision(sc, y, 0.99),
+            "n_pos": int(y.sum()), "n_neg": int((~y).sum())}

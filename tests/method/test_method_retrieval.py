@@ -1,0 +1,168 @@
+"""Cyclic and single-view loop retrieval, pair scores and AP."""
+import numpy as np
+import pytest
+
+from rigor.config.stages import RetrievalConfig
+from rigor.errors import RigorError
+from rigor.retrieval import (LoopCandidate, average_precision, capture_nms, cyclic_candidates, pair_scores,
+                             recall_at_precision, retrieval_ap, retrieve, single_view_candidates)
+
+
+def unit(x):
+    return (x / np.linalg.norm(x, axis=-1, keepdims=True)).astype(np.float32)
+
+
+def random_desc(P, D=32, seed=0):
+    return unit(np.random.default_rng(seed).normal(size=(P, 4, D)))
+
+
+def revisit(desc, t, s, q, noise=0.05, seed=1):
+    """Make panorama s a revisit of t under cyclic shift q: z_s^{(v+q)%4} ~ z_t^v."""
+    rng = np.random.default_rng(seed)
+    for v in range(4):
+        desc[s, (v + q) % 4] = unit(desc[t, v] + noise * rng.normal(size=desc.shape[2]))
+    return desc
+
+
+def brute_force(desc, cfg):
+    out = []
+    P = len(desc)
+    for t in range(P):
+        for s in range(t + cfg.min_gap_panoramas + 1, P):
+            M = desc[t] @ desc[s].T
+            if not np.isfinite(M).all():
+                continue
+            diags = [np.array([M[v, (v + q) % 4] for v in range(4)]) for q in range(4)]
+            q = max(range(4), key=lambda q: (diags[q].mean(), np.median(diags[q])))
+            m = diags[q]
+            if m.mean() > cfg.mean_threshold and (m >= cfg.min_view_score).sum() >= cfg.min_support_views:
+                out.append((t, s, q, int(np.argmax(m))))
+    return out
+
+
+def test_blocked_search_matches_brute_force():
+    P = 40
+    desc = random_desc(P, D=8)  # low dimension: many moderately similar pairs
+    cfg = RetrievalConfig(min_gap_panoramas=5, mean_threshold=0.1, min_view_score=-0.2, min_support_views=3,
+                          nms_panoramas=0, block_rows=16)
+    got = cyclic_candidates(desc, cfg)
+    want = brute_force(desc, cfg)
+    assert len(want) > 10
+    assert sorted((c.pano_a, c.pano_b, c.shift, c.view_a) for c in got) == sorted(want)
+    assert all(c.view_b == (c.view_a + c.shift) % 4 for c in got)
+    scores = [c.score for c in got]
+    assert scores == sorted(scores, reverse=True)
+    # the block size does not change the answer
+    other = cyclic_candidates(desc, cfg.model_copy(update={"block_rows": 1024}))
+    assert [(c.pano_a, c.pano_b, c.shift) for c in other] == [(c.pano_a, c.pano_b, c.shift) for c in got]
+    assert np.allclose([c.score for c in other], scores, atol=1e-6)
+    assert cyclic_candidates(desc, cfg) == got  # same config, same bytes
+
+
+def test_opposite_heading_found_with_shift_two():
+    desc = revisit(random_desc(120, D=64), 3, 100, q=2)
+    cands = cyclic_candidates(desc, RetrievalConfig())
+    assert [(c.pano_a, c.pano_b, c.shift) for c in cands] == [(3, 100, 2)]
+    c = cands[0]
+    assert c.view_b == (c.view_a + 2) % 4 and c.view_scores[c.view_a] == max(c.view_scores)
+    assert c.score == pytest.approx(np.mean(c.view_scores), abs=1e-6) and c.score > 0.9
+    assert c.global_view_a == 4 * 3 + c.view_a
+
+
+def test_gap_is_strict():
+    desc = revisit(random_desc(120, D=64), 10, 90, q=0)
+    assert cyclic_candidates(desc, RetrievalConfig(min_gap_panoramas=80)) == []
+    assert len(cyclic_candidates(desc, RetrievalConfig(min_gap_panoramas=79))) == 1
+
+
+def test_one_matching_view_is_not_a_cyclic_loop_but_is_a_single_view_loop():
+    desc = random_desc(120, D=64)
+    desc[100, 1] = desc[5, 0]  # one look-alike view only
+    assert cyclic_candidates(desc, RetrievalConfig()) == []
+    sv = single_view_candidates(desc.reshape(-1, 64), RetrievalConfig())
+    assert [(c.pano_a, c.view_a, c.pano_b, c.view_b) for c in sv] == [(5, 0, 100, 1)]
+    assert sv[0].mode == "single_view" and sv[0].score == pytest.approx(1.0, abs=1e-5)
+
+
+def test_non_finite_pairs_are_skipped():
+    desc = revisit(random_desc(120, D=64), 3, 100, q=1)
+    desc[100, 2, 0] = np.nan
+    assert cyclic_candidates(desc, RetrievalConfig()) == []
+
+
+def test_nms_keeps_the_strongest_of_nearby_pairs():
+    desc = random_desc(200, D=64)
+    for k, noise in enumerate([0.3, 0.05, 0.2]):
+        revisit(desc, 10 + 5 * k, 120 + 5 * k, q=0, noise=noise, seed=k)
+    revisit(desc, 10, 180, q=3, noise=0.1, seed=9)  # far in pano_b: survives
+    cands = cyclic_candidates(desc, RetrievalConfig())
+    assert [(c.pano_a, c.pano_b) for c in cands] == [(15, 125), (10, 180)]
+    # radius semantics: |d| <= r on both endpoints suppresses
+    mk = lambda a, b, s: LoopCandidate(a, b, 0, 0, 0, s, (s,) * 4, "cyclic")
+    assert len(capture_nms([mk(0, 100, 0.9), mk(25, 125, 0.8)], 25)) == 1
+    assert len(capture_nms([mk(0, 100, 0.9), mk(26, 125, 0.8)], 25)) == 2
+
+
+def test_candidate_json_round_trip():
+    c = LoopCandidate(1, 200, 2, 3, 1, 0.75, (0.7, 0.8, 0.75, 0.75), "cyclic")
+    assert LoopCandidate.from_json(c.to_json()) == c
+
+
+def test_single_view_gap_dedupe_and_image_nms():
+    desc = random_desc(100, D=64).reshape(-1, 64)
+    desc[300] = desc[10]
+    desc[301] = unit(desc[10] + 0.01)  # near-duplicate neighbour, suppressed by image NMS
+    desc[20] = unit(desc[25] + 0.01)  # similar but too close in index
+    cands = single_view_candidates(desc, RetrievalConfig())
+    pairs = [(c.global_view_a, c.global_view_b) for c in cands]
+    assert pairs == [(10, 300)]
+    # a pair whose images repeat in the top-k of both ends appears once
+    assert len(set(pairs)) == len(pairs)
+
+
+def test_retrieve_dispatch_and_bad_shape():
+    desc = revisit(random_desc(120, D=64), 3, 100, q=2)
+    assert retrieve(desc, RetrievalConfig(mode="none")) == []
+    assert retrieve(desc, RetrievalConfig(mode="cyclic"))[0].pano_b == 100
+    with pytest.raises(RigorError):
+        cyclic_candidates(desc.reshape(-1, 64), RetrievalConfig())
+
+
+def test_pair_scores_closed_form():
+    desc = random_desc(6, D=16, seed=4)
+    cyc = pair_scores(desc, "cyclic", block_rows=16)
+    single = pair_scores(desc, "single_view", block_rows=16)
+    for t in range(6):
+        for s in range(6):
+            M = desc[t] @ desc[s].T
+            assert cyc[t, s] == pytest.approx(max(np.mean([M[v, (v + q) % 4] for v in range(4)]) for q in range(4)), abs=1e-6)
+            assert single[t, s] == pytest.approx(M.max(), abs=1e-6)
+    assert np.all(single >= cyc - 1e-6)
+
+
+def test_average_precision_and_recall_closed_form():
+    s = np.array([0.9, 0.8, 0.7, 0.6])
+    y = np.array([True, False, True, False])
+    assert average_precision(s, y) == pytest.approx((1 + 2 / 3) / 2)
+    assert recall_at_precision(s, y, 0.99) == pytest.approx(0.5)
+    assert average_precision(np.array([np.nan, 0.1]), np.array([False, True])) == 1.0
+    assert np.isnan(average_precision(s, np.zeros(4, bool)))
+
+
+def test_retrieval_ap_prefers_cyclic_under_aliasing():
+    P, D = 200, 64
+    rng = np.random.default_rng(5)
+    desc = random_desc(P, D)
+    pos = np.zeros((P, 3))
+    pos[:, 0] = np.arange(P) * 5.0  # a straight walk: no revisit except the ones we plant
+    for k in range(8):  # true revisits, all four views agree (noisy)
+        t, s = 5 + 10 * k, 110 + 10 * k
+        pos[s] = pos[t]
+        revisit(desc, t, s, q=k % 4, noise=0.1, seed=k)
+    for k in range(8):  # aliasing: one view is a near-copy of a view elsewhere
+        t, s = 10 + 10 * k, 115 + 10 * k
+        desc[s, 0] = unit(desc[t, 2] + 0.02 * rng.normal(size=D))
+    cyc = retrieval_ap(desc, pos, "cyclic")
+    single = retrieval_ap(desc, pos, "single_view")
+    assert cyc["n_pos"] == 8 and cyc["ap"] > 0.95
+    assert single["ap"] < cyc["ap"]
