@@ -1,13 +1,51 @@
-"""`rigor synth`: not built yet (placeholder until its issue lands)."""
+"""`rigor synth`: render a synthetic capture with full ground truth (docs/synthetic.md)."""
 from __future__ import annotations
 
-from rigor.errors import RigorError
+import time
+from pathlib import Path
+
+from rigor.errors import ConfigError
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("synth", help="(not built yet)")
+    p = sub.add_parser("synth", help="render a synthetic capture (panoramas + ground truth)",
+                       description="Render a synthetic 360° walk-through with ground-truth poses, range, "
+                                   "person masks and point cloud.")
+    p.add_argument("--out", required=True, type=Path, help="new or empty output folder")
+    p.add_argument("--world", choices=("loop", "floorplan"), default="loop", help="world kind (default loop)")
+    p.add_argument("--panoramas", type=int, default=None,
+                   help="number of panoramas (default 120 for loop; all of the walk for --trajectory)")
+    p.add_argument("--size", default="1024x512", help="panorama size WxH, W = 2 H (default 1024x512)")
+    p.add_argument("--rate-hz", type=float, default=3.0, help="capture rate in Hz (default 3)")
+    p.add_argument("--trajectory", type=Path, default=None, help="TUM walk to follow (needed by floorplan)")
+    p.add_argument("--floorplan", type=Path, default=None, help="binary floor-plan PNG (0 = wall)")
+    p.add_argument("--floorplan-resolution-m", type=float, default=0.01, help="metres per plan pixel")
+    p.add_argument("--people", type=int, default=0, help="number of walking people (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of textures, sway and people (default 0)")
     p.set_defaults(func=run)
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    """'1024x512' -> (1024, 512); raises ConfigError on anything else."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--size {text!r}: expected WxH, e.g. 1024x512") from None
+    return w, h
+
+
 def run(args) -> int:
-    raise RigorError("'rigor synth' is not built yet")
+    from rigor.synthetic.capture_writer import synthesize_capture
+
+    for flag, path in (("--trajectory", args.trajectory), ("--floorplan", args.floorplan)):
+        if path is not None and not path.is_file():
+            raise ConfigError(f"{flag} {path}: file not found")
+    t0 = time.perf_counter()
+    cap = synthesize_capture(args.out, world=args.world, n_panoramas=args.panoramas, size=parse_size(args.size),
+                             rate_hz=args.rate_hz, trajectory_tum=args.trajectory, floorplan=args.floorplan,
+                             floorplan_resolution_m=args.floorplan_resolution_m, people=args.people,
+                             seed=args.seed)
+    w, h = cap.equirect_size
+    print(f"rigor synth: {cap.n_panoramas} panoramas {w}x{h} of the {args.world} world "
+          f"(seed {args.seed}, {args.people} people) -> {args.out} in {time.perf_counter() - t0:.1f} s")
+    return 0
