@@ -1,13 +1,41 @@
-"""`rigor ablate`: not built yet (placeholder until its issue lands)."""
+"""`rigor ablate CAPTURE --out DIR`: the paper's ablation (Tables 2-3) on one capture."""
 from __future__ import annotations
 
-from rigor.errors import RigorError
+import json
+from pathlib import Path
+
+from rigor.cli.options import add_config_args, config_from_args
+from rigor.cli.run import reconstruct
+from rigor.cli.tables import format_table
+from rigor.io.readers import open_capture
+
+ABLATION_PRESETS = ("sequential", "legacy", "no-repair", "paper")
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("ablate", help="(not built yet)")
+    p = sub.add_parser("ablate", help="run sequential, legacy, no-repair and paper on one capture")
+    p.add_argument("capture", help="capture folder")
+    p.add_argument("--out", required=True, help="ablation directory (one run per preset inside)")
+    p.add_argument("--presets", nargs="+", default=list(ABLATION_PRESETS), help="presets to run")
+    add_config_args(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    raise RigorError("'rigor ablate' is not built yet")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    synthetic = open_capture(Path(args.capture)).ground_truth is not None
+    store = args.store or str((out / "artifacts").resolve())  # shared: presets reuse each other's units
+    rows = []
+    for preset in args.presets:
+        args.preset = preset
+        cfg = config_from_args(args, synthetic)
+        res = reconstruct(args.capture, str(out / preset), cfg, store, args.force, args.no_flow)
+        s = res["summary"]
+        rows.append({"preset": preset, **(res.get("metrics") or {}), "n_loops_accepted": s["loops_accepted"],
+                     "n_repairs_applied": s["repairs_applied"]})
+    table = format_table(rows, label="preset")
+    (out / "ablation.json").write_text(json.dumps(rows, indent=1))
+    (out / "ablation.md").write_text(table + "\n")
+    print(table)
+    return 0

@@ -133,6 +133,23 @@ class RunLog:
         self.record.units.append(unit)
         return unit
 
+    def set_backends(self, backends: dict[str, Any]) -> None:
+        """Record the identity dicts of the backends the run uses."""
+        with self._lock:
+            self.record.backends = dict(backends)
+            self._write()
+
+    def stage_timings(self) -> list[dict]:
+        """Per stage: units executed / reused and the seconds spent (for reports)."""
+        rows: dict[str, dict] = {}
+        with self._lock:
+            for u in self.record.units:
+                r = rows.setdefault(u.stage, {"stage": u.stage, "executed": 0, "reused": 0, "seconds": 0.0})
+                if u.status in ("executed", "reused"):
+                    r[u.status] += 1
+                r["seconds"] += u.seconds or 0.0
+        return list(rows.values())
+
     def set_pending(self, units: Iterable[tuple[str, str] | tuple[str, str, str]]) -> None:
         """Declare the planned units ``(name, key[, kind])`` in order; finished ones keep their status."""
         with self._lock:

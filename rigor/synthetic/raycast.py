@@ -98,8 +98,8 @@ class Renderer:
         rng, rgb, person = self._cast(origins, dirs, time_s, static_only)
         return rng.astype(np.float32), rgb, person
 
-    def _cast(self, origins, dirs, time_s, static_only=False):
-        """As :meth:`cast` with float64 range."""
+    def _cast(self, origins, dirs, time_s, static_only=False, shading=True):
+        """As :meth:`cast` with float64 range; ``shading=False`` leaves rgb black (depth-only queries)."""
         o = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 3)
         d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
         t, prim = _hits(self._scene, self._planes, o, d)
@@ -113,6 +113,8 @@ class Renderer:
             t = np.where(person, tp, t)
             owner_hit, person_normals = owner[pp[person]], planes[0][pp[person]]
         rgb = np.zeros((len(o), 3), dtype=np.uint8)
+        if not shading:
+            return np.where(np.isfinite(t), t, np.nan), rgb, person
         stat = np.isfinite(t) & ~person
         rgb[stat] = self._shade_static(prim[stat], o[stat] + t[stat, None] * d[stat], d[stat])
         if owner_hit is not None and person.any():
@@ -153,15 +155,21 @@ class Renderer:
         rng, rgb, person = self.cast(o, d, time_s)
         return rgb.reshape(height, width, 3), rng.reshape(height, width), person.reshape(height, width)
 
+    def depth_pinhole(self, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int,
+                      time_s: float) -> np.ndarray:
+        """Z-depth (H, W) float32 (NaN miss) of a pinhole view, people included, without shading (the
+        simulated predictor's ground truth; same numbers as :meth:`render_pinhole`)."""
+        return self.render_pinhole(T_world_cam, K, width, height, time_s, shading=False)[1]
+
     def render_pinhole(self, T_world_cam: np.ndarray, K: np.ndarray, width: int, height: int,
-                       time_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                       time_s: float, shading: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pinhole view (OpenCV): rgb (H, W, 3) uint8, zdepth_m (H, W) float32 (NaN miss), person (H, W)."""
         T = np.asarray(T_world_cam, dtype=np.float64)
         rays = pixel_rays(np.asarray(K, dtype=np.float64), height, width).reshape(-1, 3)
         norm = np.linalg.norm(rays, axis=1)
         d = rotate_dirs(rays / norm[:, None], T[:3, :3])
         o = np.broadcast_to(T[:3, 3], d.shape)
-        rng, rgb, person = self._cast(o, d, time_s)
+        rng, rgb, person = self._cast(o, d, time_s, shading=shading)
         zdepth = (rng / norm).astype(np.float32)  # rays have z = 1: z = range / |ray|
         return rgb.reshape(height, width, 3), zdepth.reshape(height, width), person.reshape(height, width)
 

@@ -73,8 +73,8 @@ class CaptureGroundTruth:
     def depth(self, view_id: int, K: np.ndarray, width: int, height: int) -> np.ndarray:
         p, v = self._split(view_id)
         if self.source == "raycast":
-            _, z, _ = self._get_renderer().render_pinhole(self._view_poses[p, v], K, width, height,
-                                                          float(self._times[p]))
+            z = self._get_renderer().depth_pinhole(self._view_poses[p, v], K, width, height,
+                                                   float(self._times[p]))
             return np.asarray(z, dtype=np.float32)
         return depth_from_range(self._range(p), v, K, width, height)
 

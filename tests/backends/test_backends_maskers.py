@@ -60,13 +60,18 @@ def test_static_mask_must_be_readable_and_2to1(tmp_path):
         StaticMaskMasker(NoneMasker(), tmp_path / "sq.png", RENDER)
 
 
-@pytest.mark.skipif(hog_available(), reason="this OpenCV has HOG")
-def test_hog_missing_is_a_clear_error():
+def test_pinned_opencv_has_the_hog_people_detector():
+    assert hog_available()
+
+
+def test_hog_missing_is_a_clear_error(monkeypatch):
+    import rigor.backends.maskers as maskers
+
+    monkeypatch.setattr(maskers, "hog_available", lambda: False)
     with pytest.raises(BackendError, match="HOG"):
         HogPersonMasker()
 
 
-@pytest.mark.skipif(not hog_available(), reason="OpenCV 5 without contrib has no HOG people detector")
 def test_hog_shapes_and_empty_scene():
     out = HogPersonMasker().mask([ViewInput(np.full((64, 96, 3), 128, np.uint8), 0, 0, 0.0)])
     assert out.shape == (1, 64, 96) and out.dtype == bool and not out.any()

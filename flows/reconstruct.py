@@ -1,0 +1,78 @@
+"""Prefect flows over rigor's stage units (architecture.md §6). Thin: every unit of the recipe becomes one
+task run; reuse, locking and corruption checks live in the artifact store (content keys, never the run id),
+so Prefect's own result cache is not used for artifacts (NO_CACHE; results are small JSON references)."""
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from flows.settings import configure_prefect
+
+configure_prefect()
+
+from prefect import flow, task  # noqa: E402
+from prefect.cache_policies import NO_CACHE  # noqa: E402
+from prefect.task_runners import ThreadPoolTaskRunner  # noqa: E402
+
+from rigor.config import RigorConfig, load_config  # noqa: E402
+from rigor.errors import RigorError  # noqa: E402
+from rigor.pipeline.prepare import prepare_run  # noqa: E402
+from rigor.pipeline.run import run_recipe  # noqa: E402
+
+WORKERS = int(os.environ.get("RIGOR_WORKERS", "2"))
+
+
+def _retry_unless_user_error(task, task_run, state) -> bool:
+    """Retry I/O and backend failures, never bad input (a RigorError says what to fix)."""
+    try:
+        state.result()
+    except RigorError:
+        return False
+    except Exception:
+        return True
+    return False
+
+
+def prefect_mapper(ctx):
+    def run(stage: str, fn, arg_list: list[tuple]) -> list:
+        t = task(fn, name=stage, cache_policy=NO_CACHE, persist_result=False, retries=2,
+                 retry_delay_seconds=1, retry_condition_fn=_retry_unless_user_error)
+        futures = [t.submit(*args) for args in arg_list]
+        out = []
+        for i, f in enumerate(futures):
+            out.append(f.result())
+            if ctx.progress:
+                ctx.progress(stage, i + 1, len(futures))
+        return out
+    return run
+
+
+def effective_config(config: dict | None, preset: str) -> RigorConfig:
+    if config is None:
+        return load_config(preset)
+    return RigorConfig.model_validate(config)
+
+
+@flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS), log_prints=True)
+def reconstruct_sequence(capture: str, out: str, config: dict | None = None, store: str | None = None,
+                         preset: str = "paper", force: bool = False) -> dict:
+    """Reconstruct one capture into ``out``; ``config`` is a full RigorConfig dict (else ``preset``)."""
+    ctx = prepare_run(capture, out, effective_config(config, preset), store, force)
+    result = run_recipe(ctx, prefect_mapper(ctx))
+    return {"out": str(Path(out).resolve()), **result}
+
+
+@flow(name="reconstruct-batch", log_prints=True)
+def reconstruct_batch(manifest: str) -> list[dict]:
+    """Many sequences in parallel, each its own flow run. ``manifest``: a JSON/YAML list of
+    ``{capture, out, preset?, config?, store?}``."""
+    import yaml
+
+    items = yaml.safe_load(Path(manifest).read_text())
+    if not isinstance(items, list) or not items:
+        raise RigorError(f"{manifest}: expected a non-empty list of {{capture, out}} entries")
+    with ThreadPoolExecutor(max_workers=min(len(items), WORKERS)) as pool:
+        futures = [pool.submit(reconstruct_sequence, it["capture"], it["out"], it.get("config"), it.get("store"),
+                               it.get("preset", "paper")) for it in items]
+        return [f.result() for f in futures]

@@ -1,0 +1,62 @@
+"""Options shared by `rigor run`, `rigor demo` and `rigor ablate`, and the effective config they build."""
+from __future__ import annotations
+
+import sys
+
+import yaml
+
+from rigor.config import PRESETS, RigorConfig, load_config
+from rigor.errors import ConfigError
+
+
+def add_config_args(p, preset_default: str = "paper") -> None:
+    p.add_argument("--config", help="YAML file with config overrides")
+    p.add_argument("--preset", default=preset_default, choices=list(PRESETS), help="named preset")
+    p.add_argument("--predictor", choices=["simulated", "da3"], help="predictor (default: simulated on synthetic "
+                   "captures, da3 otherwise)")
+    p.add_argument("--weights", help="DA3 checkpoint directory (config.json + model.safetensors)")
+    p.add_argument("--descriptor", choices=["classical", "salad"], help="loop descriptor")
+    p.add_argument("--descriptor-weights", help="SALAD checkpoint (dino_salad.ckpt)")
+    p.add_argument("--masker", choices=["oracle", "none", "hog", "grounded-sam"], help="person masker")
+    p.add_argument("--static-mask", help="equirect device mask PNG (nonzero = suppress)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config field, e.g. --set verify.scale_max=1.3 (YAML value)")
+    p.add_argument("--store", help="artifact store URL (default OUT/artifacts); share it between runs/workers")
+    p.add_argument("--force", action="store_true", help="allow an output directory of another capture")
+    p.add_argument("--no-flow", action="store_true", help="run the stages directly, without Prefect")
+
+
+def config_from_args(args, synthetic: bool) -> RigorConfig:
+    over: dict = {}
+    for item in args.set:
+        if "=" not in item:
+            raise ConfigError(f"--set expects KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        over[k.strip()] = yaml.safe_load(v)
+    over["predictor.kind"] = args.predictor or ("simulated" if synthetic else "da3")
+    if args.weights:
+        over["predictor.da3.weights"] = args.weights
+    if args.descriptor:
+        over["descriptor.kind"] = args.descriptor
+    if args.descriptor_weights:
+        over["descriptor.salad.weights"] = args.descriptor_weights
+    over["masker.kind"] = args.masker or ("oracle" if synthetic else "none")
+    if args.static_mask:
+        over["masker.static_mask"] = args.static_mask
+    return load_config(args.preset, args.config, over)
+
+
+def progress_printer(stream=sys.stderr):
+    """A compact progress bar per stage (one line, rewritten)."""
+    state = {"stage": None}
+
+    def show(stage: str, done: int, total: int) -> None:
+        if not stream.isatty() and done not in (total,) and total > 1 and done % max(1, total // 4):
+            return
+        width = 24
+        fill = int(width * done / max(total, 1))
+        end = "\n" if done == total else ""
+        stream.write(f"\r  {stage:<9} [{'#' * fill}{'.' * (width - fill)}] {done}/{total}{end}")
+        stream.flush()
+        state["stage"] = stage
+    return show

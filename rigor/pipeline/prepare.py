@@ -1,0 +1,64 @@
+"""Set up a run: open the capture, validate the output directory, open the store and the run log."""
+from __future__ import annotations
+
+import json
+import logging
+import platform
+from pathlib import Path
+
+from rigor.config import RigorConfig
+from rigor.errors import OutputDirError
+from rigor.io.readers import open_capture
+from rigor.io.runlog import RunLog
+from rigor.io.store import ArtifactStore
+from rigor.pipeline.context import RunContext
+
+log = logging.getLogger(__name__)
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for name in ("rigor", "numpy", "torch", "opencv-python-headless", "open3d-cpu", "gtsam", "zarr", "pydantic", "prefect"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def check_out_dir(out_dir: Path, capture_key: str, force: bool) -> None:
+    """Refuse an output directory that holds a run of another capture (its results are never overwritten)."""
+    run_json = out_dir / "run.json"
+    if not run_json.exists() or force:
+        return
+    try:
+        other = json.loads(run_json.read_text()).get("input_digest")
+    except (OSError, ValueError):
+        raise OutputDirError(f"{run_json} is unreadable; choose another --out or pass --force") from None
+    if other and other != capture_key:
+        raise OutputDirError(f"{out_dir} holds a run of another capture (digest {other[:12]}, this one "
+                             f"{capture_key[:12]}); choose another --out or pass --force")
+
+
+def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig, store_url: str | None = None,
+                force: bool = False, progress=None) -> RunContext:
+    capture = open_capture(Path(capture_path))
+    out_dir = Path(out_dir)
+    capture_key = capture.digest()
+    check_out_dir(out_dir, capture_key, force)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    store = ArtifactStore(store_url or str((out_dir / "artifacts").resolve()))
+    runlog = RunLog(out_dir / "run.json", capture=str(Path(capture_path).resolve()), input_digest=capture_key,
+                    config=cfg.model_dump(mode="json"), versions=versions(), store=store.url)
+    ctx = RunContext(capture=capture, cfg=cfg, store=store, out_dir=out_dir, runlog=runlog,
+                     capture_key=capture_key, progress=progress)
+    return ctx
+
+
+def record_backends(ctx: RunContext) -> None:
+    backends = {"predictor": ctx.predictor.identity, "masker": ctx.masker.identity}
+    if ctx.cfg.retrieval.mode != "none":
+        backends["descriptor"] = ctx.descriptor.identity
+    ctx.runlog.set_backends(backends)

@@ -1,0 +1,68 @@
+"""Drive one reconstruction: prepare the context, run the recipe's units in dependency order, export.
+
+``run_recipe(ctx, mapper)`` is shared by the direct runner (``mapper = serial_mapper``) and the Prefect flow
+(``flows/reconstruct.py`` passes a mapper that submits each unit as a task). A mapper takes
+``(stage, fn, list_of_argument_tuples)`` and returns the results in order.
+"""
+from __future__ import annotations
+
+import logging
+from functools import partial
+from typing import Callable
+
+from rigor.pipeline.backend import align, fuse, graph, repair
+from rigor.pipeline.context import RunContext
+from rigor.pipeline.evaluate import evaluate_against_capture
+from rigor.pipeline.export import export_outputs
+from rigor.pipeline.loops import describe_chunk, joint_predict, jobs_from, retrieve, verify
+from rigor.pipeline.prepare import record_backends
+from rigor.pipeline.recipe import blocks_of, n_chunks, predict_block, render_chunk
+
+log = logging.getLogger(__name__)
+Mapper = Callable[[str, Callable, list[tuple]], list]
+
+
+def serial_mapper(ctx: RunContext) -> Mapper:
+    def run(stage: str, fn: Callable, arg_list: list[tuple]) -> list:
+        out = []
+        for i, args in enumerate(arg_list):
+            out.append(fn(*args))
+            if ctx.progress:
+                ctx.progress(stage, i + 1, len(arg_list))
+        return out
+    return run
+
+
+def run_recipe(ctx: RunContext, mapper: Mapper | None = None) -> dict:
+    """Run every unit (reusing what the store has), write the run directory's outputs and, for a capture
+    with ground truth, evaluate. Returns ``{"summary": ..., "metrics": ... | None}``."""
+    mapper = mapper or serial_mapper(ctx)
+    ctx.check_backends()
+    record_backends(ctx)
+    try:
+        result = _run_units(ctx, mapper)
+    except BaseException as exc:
+        ctx.runlog.finish_run("failed", f"{type(exc).__name__}: {exc}")
+        raise
+    ctx.runlog.finish_run("completed")
+    return result
+
+
+def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
+    blocks = blocks_of(ctx)
+    render_refs = mapper("render", partial(render_chunk, ctx), [(c,) for c in range(n_chunks(ctx))])
+    pred_refs = mapper("predict", partial(predict_block, ctx), [(b, render_refs) for b in blocks])
+    align_ref = mapper("align", partial(align, ctx), [(blocks, pred_refs)])[0]
+    repair_ref = mapper("repair", partial(repair, ctx), [(blocks, pred_refs)])[0]
+    cands, verify_refs = [], []
+    if ctx.cfg.retrieval.mode != "none":
+        desc_refs = mapper("describe", partial(describe_chunk, ctx), [(c, r) for c, r in enumerate(render_refs)])
+        retrieve_ref = mapper("retrieve", partial(retrieve, ctx), [(desc_refs,)])[0]
+        cands, jobs = jobs_from(ctx, retrieve_ref, blocks)
+        joint_refs = mapper("joint", partial(joint_predict, ctx), [(j, render_refs) for j in jobs])
+        verify_refs = mapper("verify", partial(verify, ctx), [(j, r, pred_refs) for j, r in zip(jobs, joint_refs)])
+    graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs)])[0]
+    fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
+    summary = export_outputs(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
+    metrics = mapper("evaluate", partial(evaluate_against_capture, ctx), [()])[0]
+    return {"summary": summary, "metrics": metrics}

@@ -1,0 +1,108 @@
+"""Joint loop verification (paper §3.5; reference §7): attach each side of one joint prediction to its
+block, form the loop measurement, gate it.
+
+A joint prediction covers the views of window a then window b in one frame J. ``H_a = S_a_J`` maps J into
+block a's (unaligned, unrepaired) frame, ``H_b = S_b_J`` likewise; the loop edge ``Z = H_b H_a^-1 = S_b_a``
+maps block a's frame into block b's. Sides are rig-repaired first (their acceptance ratio enters the gate);
+the cross-side check compares the two sides' points in J, with no registration.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rigor.align import AlignmentError, block_correspondences, irls_sim3
+from rigor.backends.protocols import BlockPrediction
+from rigor.blocks import Block
+from rigor.config import RigorConfig
+from rigor.cross_side import cross_side_check
+from rigor.gate import gate_loop
+from rigor.geometry.camera import backproject_depth
+from rigor.geometry.sim3 import Sim3
+from rigor.loops import LoopJob
+from rigor.pipeline.arrays import slice_prediction
+from rigor.rig import repair_block
+
+@dataclass(frozen=True)
+class LoopVerification:
+    """Outcome of one candidate: the measurement ``Z`` (block a -> block b) and every diagnostic."""
+
+    block_a: int
+    block_b: int
+    accepted: bool
+    reasons: tuple[str, ...]
+    Z: Sim3 | None
+    err_a_m: float
+    err_b_m: float
+    scale: float
+    rig_acceptance_a: float
+    rig_acceptance_b: float
+    cross_side: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return {"block_a": self.block_a, "block_b": self.block_b, "accepted": self.accepted,
+                "reasons": list(self.reasons), "Z": None if self.Z is None else self.Z.to_json(),
+                "err_a_m": self.err_a_m, "err_b_m": self.err_b_m, "scale": self.scale,
+                "rig_acceptance_a": self.rig_acceptance_a, "rig_acceptance_b": self.rig_acceptance_b,
+                "cross_side": self.cross_side}
+
+    @staticmethod
+    def from_json(d: dict) -> "LoopVerification":
+        return LoopVerification(d["block_a"], d["block_b"], d["accepted"], tuple(d["reasons"]),
+                                None if d["Z"] is None else Sim3.from_json(d["Z"]), d["err_a_m"], d["err_b_m"],
+                                d["scale"], d["rig_acceptance_a"], d["rig_acceptance_b"], d["cross_side"])
+
+
+def world_points(pred: BlockPrediction, T: np.ndarray) -> np.ndarray:
+    """(N, h, w, 3) points of every view with poses ``T`` (N, 4, 4)."""
+    return np.stack([backproject_depth(pred.depth[i], pred.K[i], T[i]) for i in range(pred.n_views)])
+
+
+def attach(side: BlockPrediction, side_T, side_range: tuple[int, int], block_pred: BlockPrediction, block: Block,
+           cfg: RigorConfig):
+    """Fit ``S_block_J`` from the side's points (frame J) to the block's points of the same global views,
+    with the sequential aligner's correspondences and estimator (one owner: rigor.align)."""
+    side_block = Block(-1, side_range[0], side_range[1], side_range[0], side_range[1])
+    try:
+        src, dst, w = block_correspondences(block_pred, block, slice_prediction(side, slice(None), side_T),
+                                            side_block, cfg.align)
+        if len(src) < cfg.align.min_points:
+            return None
+        return irls_sim3(src, dst, w, cfg.align)
+    except AlignmentError:
+        return None
+
+
+def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, pred_b: BlockPrediction,
+                cfg: RigorConfig) -> LoopVerification:
+    """Attach, measure and gate one candidate. ``joint`` holds window a's views then window b's."""
+    ids_a = list(range(*job.range_a))
+    ids_b = list(range(*job.range_b))
+    na = len(ids_a)
+    sides, Ts, accs = [], [], []
+    for sl, ids in ((slice(0, na), ids_a), (slice(na, na + len(ids_b)), ids_b)):
+        side = slice_prediction(joint, sl)
+        rep = repair_block(side, ids, cfg.repair)
+        T = rep.T_block_cam if cfg.repair.repair_loop_predictions else side.T_block_cam
+        sides.append(side)
+        Ts.append(T)
+        accs.append(float(rep.acceptance_ratio))
+    fit_a = attach(sides[0], Ts[0], job.range_a, pred_a, job.block_a, cfg)
+    fit_b = attach(sides[1], Ts[1], job.range_b, pred_b, job.block_b, cfg)
+    err_a = float(fit_a.mean_error_m) if fit_a is not None else float("inf")
+    err_b = float(fit_b.mean_error_m) if fit_b is not None else float("inf")
+    Z = fit_b.S @ fit_a.S.inverse() if fit_a is not None and fit_b is not None else None
+    scale = float(Z.s) if Z is not None else float("nan")
+    cross = None
+    if cfg.verify.cross_side.enabled:
+        pa, pb = world_points(sides[0], Ts[0]), world_points(sides[1], Ts[1])
+        cross = cross_side_check(pa.reshape(-1, 3), sides[0].conf.reshape(-1), pb.reshape(-1, 3),
+                                 sides[1].conf.reshape(-1), cfg.verify.cross_side)
+    ok, reasons = gate_loop(err_a, err_b, scale, accs[0], accs[1], cross, cfg.verify)
+    if Z is None:
+        ok, reasons = False, list(reasons) + ["attachment_failed"]
+    if not cfg.verify.enabled:  # legacy baseline: every candidate with a measurement is accepted
+        ok = Z is not None
+    return LoopVerification(job.block_a.index, job.block_b.index, bool(ok), tuple(reasons), Z, err_a, err_b,
+                            scale, accs[0], accs[1], {} if cross is None else cross.to_json())
