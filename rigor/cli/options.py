@@ -46,11 +46,12 @@ def config_from_args(args, synthetic: bool) -> RigorConfig:
     return load_config(args.preset, args.config, over)
 
 
-def progress_printer(stream=sys.stderr):
-    """A compact progress bar per stage (one line, rewritten)."""
+def progress_printer():
+    """A compact progress bar per stage on stderr (one line, rewritten on a terminal)."""
     state = {"stage": None}
 
     def show(stage: str, done: int, total: int) -> None:
+        stream = sys.stderr
         if not stream.isatty() and done not in (total,) and total > 1 and done % max(1, total // 4):
             return
         width = 24

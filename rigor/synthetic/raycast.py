@@ -18,7 +18,7 @@ import open3d as o3d
 
 from rigor.geometry.camera import pixel_rays
 from rigor.geometry.equirect import equirect_dirs
-from rigor.synthetic.people import people_mesh, person_colors
+from rigor.synthetic.people import people_face_colors, people_mesh
 from rigor.synthetic.textures import material_color, shade
 from rigor.synthetic.worlds import World
 
@@ -86,7 +86,7 @@ class Renderer:
         self._normals = self._planes[0]
         self._cos = np.cos(world.tex_yaw)
         self._sin = np.sin(world.tex_yaw)
-        self._person_rgb = person_colors(len(world.people))
+        self._person_rgb = people_face_colors(len(world.people))  # per person triangle
 
     def cast(self, origins: np.ndarray, dirs: np.ndarray, time_s: float,
              static_only: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -104,22 +104,22 @@ class Renderer:
         d = np.ascontiguousarray(dirs, dtype=np.float64).reshape(-1, 3)
         t, prim = _hits(self._scene, self._planes, o, d)
         person = np.zeros(len(o), dtype=bool)
-        owner_hit = None
+        face_hit = None
         if self.world.people and not static_only:
-            pv, pf, owner = people_mesh(self.world.people, time_s)
+            pv, pf, _ = people_mesh(self.world.people, time_s)
             planes = _planes(pv, pf)
             tp, pp = _hits(_scene(pv, pf), planes, o, d)
             person = tp < t
             t = np.where(person, tp, t)
-            owner_hit, person_normals = owner[pp[person]], planes[0][pp[person]]
+            face_hit, person_normals = pp[person], planes[0][pp[person]]
         rgb = np.zeros((len(o), 3), dtype=np.uint8)
         if not shading:
             return np.where(np.isfinite(t), t, np.nan), rgb, person
         stat = np.isfinite(t) & ~person
         rgb[stat] = self._shade_static(prim[stat], o[stat] + t[stat, None] * d[stat], d[stat])
-        if owner_hit is not None and person.any():
+        if face_hit is not None and person.any():
             lam = np.abs(np.einsum("ij,ij->i", person_normals, d[person]))
-            rgb[person] = np.round(self._person_rgb[owner_hit] * (0.6 + 0.4 * lam)[:, None]).astype(np.uint8)
+            rgb[person] = np.round(self._person_rgb[face_hit] * (0.6 + 0.4 * lam)[:, None]).astype(np.uint8)
         return np.where(np.isfinite(t), t, np.nan), rgb, person
 
     def static_range(self, origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
