@@ -27,6 +27,9 @@ QUIET_DEFAULTS = {
     "DO_NOT_TRACK": "1",                                   # client analytics off
     "PREFECT_SERVER_ANALYTICS_ENABLED": "false",           # server telemetry off (no network here)
     "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "90",
+    # The embedded server's shutdown prints CancelledError tracebacks of its event services (harmless
+    # noise, every run completes); keep its own log to real failures.
+    "PREFECT_SERVER_LOGGING_LEVEL": "CRITICAL",
 }
 
 
