@@ -48,13 +48,25 @@ def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig,
     out_dir = Path(out_dir)
     capture_key = capture.digest()
     check_out_dir(out_dir, capture_key, force)
+    backends = make_backends(cfg, capture)  # missing weights fail here, before anything is written
     out_dir.mkdir(parents=True, exist_ok=True)
     store = ArtifactStore(store_url or str((out_dir / "artifacts").resolve()))
     runlog = RunLog(out_dir / "run.json", capture=str(Path(capture_path).resolve()), input_digest=capture_key,
                     config=cfg.model_dump(mode="json"), versions=versions(), store=store.url)
     ctx = RunContext(capture=capture, cfg=cfg, store=store, out_dir=out_dir, runlog=runlog,
                      capture_key=capture_key, progress=progress)
+    ctx.__dict__.update(backends)  # RunContext's cached backend properties
     return ctx
+
+
+def make_backends(cfg: RigorConfig, capture) -> dict:
+    """Construct every backend the run needs (a missing checkpoint raises a clear error now)."""
+    from rigor.backends.registry import make_descriptor, make_masker, make_predictor
+
+    out = {"masker": make_masker(cfg.masker, cfg.render), "predictor": make_predictor(cfg, capture)}
+    if cfg.retrieval.mode != "none":
+        out["descriptor"] = make_descriptor(cfg.descriptor)
+    return out
 
 
 def record_backends(ctx: RunContext) -> None:
