@@ -16,7 +16,7 @@ from rigor.align import AlignmentError, block_correspondences, irls_sim3
 from rigor.backends.protocols import BlockPrediction
 from rigor.blocks import Block
 from rigor.config import RigorConfig
-from rigor.cross_side import cross_side_check
+from rigor.cross_side import cross_side_check, even_indices
 from rigor.gate import gate_loop
 from rigor.geometry.camera import backproject_depth
 from rigor.geometry.sim3 import Sim3
@@ -59,6 +59,25 @@ def world_points(pred: BlockPrediction, T: np.ndarray) -> np.ndarray:
     return np.stack([backproject_depth(pred.depth[i], pred.K[i], T[i]) for i in range(pred.n_views)])
 
 
+def preselected_points(pred: BlockPrediction, T: np.ndarray, limit: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 3) float64 (frame of ``T``) and confidences (M,) of only the pixels the cross-side check
+    preselects: ``even_indices(N h w, limit)`` over the flattened (view, row, column) grid, i.e. the rows
+    ``world_points(pred, T).reshape(-1, 3)[idx]`` (same formula as ``backproject_depth``; equal up to float
+    rounding) without back-projecting the other ~90 % of the pixels (the bulk of a verification's time)."""
+    n, h, w = pred.depth.shape
+    idx = even_indices(n * h * w, limit)
+    v, r, c = np.unravel_index(idx, (n, h, w))
+    d = pred.depth.reshape(-1)[idx].astype(np.float64)
+    out = np.empty((len(idx), 3))
+    bounds = np.searchsorted(v, np.arange(n + 1))  # idx is sorted, so each view is one run
+    for k in range(n):
+        sl = slice(bounds[k], bounds[k + 1])
+        pix = np.stack([c[sl], r[sl], np.ones(sl.stop - sl.start)], axis=1).astype(np.float64)
+        X_cam = (pix @ np.linalg.inv(pred.K[k]).T) * d[sl, None]
+        out[sl] = X_cam @ T[k, :3, :3].T + T[k, :3, 3]
+    return out, pred.conf.reshape(-1)[idx]
+
+
 def attach(side: BlockPrediction, side_T, side_range: tuple[int, int], block_pred: BlockPrediction, block: Block,
            cfg: RigorConfig):
     """Fit ``S_block_J`` from the side's points (frame J) to the block's points of the same global views,
@@ -96,9 +115,10 @@ def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, p
     scale = float(Z.s) if Z is not None else float("nan")
     cross = None
     if cfg.verify.cross_side.enabled:
-        pa, pb = world_points(sides[0], Ts[0]), world_points(sides[1], Ts[1])
-        cross = cross_side_check(pa.reshape(-1, 3), sides[0].conf.reshape(-1), pb.reshape(-1, 3),
-                                 sides[1].conf.reshape(-1), cfg.verify.cross_side)
+        limit = cfg.verify.cross_side.max_points * cfg.verify.cross_side.preselect_factor
+        pa, ca = preselected_points(sides[0], Ts[0], limit)
+        pb, cb = preselected_points(sides[1], Ts[1], limit)
+        cross = cross_side_check(pa, ca, pb, cb, cfg.verify.cross_side)  # its preselection is now the identity
     ok, reasons = gate_loop(err_a, err_b, scale, accs[0], accs[1], cross, cfg.verify)
     if Z is None:
         ok, reasons = False, list(reasons) + ["attachment_failed"]

@@ -17,29 +17,15 @@ from rigor.config.backends import DA3Config  # noqa: E402
 from rigor.errors import BackendError, WeightsMissingError  # noqa: E402
 from rigor.geometry.camera import backproject_depth  # noqa: E402
 from rigor.geometry.poses import w2c_to_c2w  # noqa: E402
+from da3_checkpoint import save_checkpoint  # noqa: E402
 
 H, W, RES = 56, 84, 84  # 56x84 stays 56x84 at process_res 84 (both multiples of 14)
-
-
-def _save_checkpoint(net, directory, model_name="da3-small"):
-    """Our own checkpoint writer in DA3's published layout (wrapper prefix "model.", shared tensors deduped)."""
-    from safetensors.torch import save_model
-
-    class Wrapper(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.model = net
-
-    directory.mkdir(parents=True, exist_ok=True)
-    (directory / "config.json").write_text(json.dumps({"model_name": model_name}))
-    save_model(Wrapper(), str(directory / "model.safetensors"))
-    return directory
 
 
 @pytest.fixture(scope="module")
 def ckpt(tmp_path_factory):
     torch.manual_seed(0)
-    return _save_checkpoint(build_network("da3-small"), tmp_path_factory.mktemp("da3") / "small")
+    return save_checkpoint(build_network("da3-small"), tmp_path_factory.mktemp("da3") / "small")
 
 
 @pytest.fixture(scope="module")

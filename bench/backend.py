@@ -1,0 +1,172 @@
+"""Benchmark: the back end per panorama (issue "The RIGOR method", Speed and memory).
+
+The back end is everything except the predictor, rendering and file I/O: align, repair, describe (classical
+descriptor) + retrieve, verify (the joint prediction excluded), pose graph, fusion. It runs the real stage
+functions on simulated predictions of a synthetic loop capture at 504x336 per view (views rendered and
+predicted once, before timing). Target: <= 50 ms per panorama on 2 cores, fusion I/O excluded.
+
+Usage: ``python bench/backend.py [--panoramas 120] [--work DIR] [--repeat 1]``. ``DIR`` keeps the
+synthetic capture and the block predictions between runs (default /tmp/rigor-bench-backend). Prints date,
+machine, load and, per stage, wall and process-CPU ms per panorama (CPU time is the fairer number on a shared
+machine; ``*_io`` rows are excluded from the total, ``fusion_cleanup`` is compute). Run it also with
+``OPENBLAS_NUM_THREADS=1``: OpenBLAS's threads make the (M, 3) x (3, 3) products of align/verify several
+times slower (and burn CPU spinning) when the cores are oversubscribed.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import rigor.fusion
+from rigor.align import align_blocks
+from rigor.backends.classical import ClassicalDescriptor
+from rigor.backends.protocols import ViewInput
+from rigor.blocks import make_blocks
+from rigor.config import load_config
+from rigor.fusion import StreamingFusion, owned_local, owner_points
+from rigor.io.images import read_equirect
+from rigor.io.readers import open_capture
+from rigor.loops import loop_jobs
+from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
+from rigor.posegraph import LoopEdge, optimize_pose_graph
+from rigor.render import equirect_to_views
+from rigor.retrieval import cyclic_candidates
+from rigor.rig import repair_block
+from rigor.synthetic.capture_writer import synthesize_capture
+from rigor.synthetic.simulator import SimulatedPredictor
+from rigor.verify import verify_loop
+
+W, H = 504, 336
+
+
+def bench_config():
+    """The paper config at 504x336 per view (render and predicted maps), simulated predictor."""
+    return load_config("paper", overrides={"render.width_px": W, "render.height_px": H,
+                                           "predictor.simulated.process_width_px": W,
+                                           "predictor.simulated.process_height_px": H})
+
+
+def prepare(work: Path, n_panoramas: int, cfg):
+    """Capture (synthesised once), rendered views, block and joint predictions: the untimed inputs."""
+    cap_dir = work / f"loop-{n_panoramas}"
+    if not (cap_dir / "capture.json").exists():
+        synthesize_capture(cap_dir, world="loop", n_panoramas=n_panoramas, size=(256, 128), seed=0)
+    capture = open_capture(cap_dir)
+    views = np.stack([equirect_to_views(read_equirect(capture.path_of(p)), cfg.render) for p in capture.panoramas])
+    sim = SimulatedPredictor(cfg.predictor.simulated, capture, cfg.render)
+
+    def predict(ids):
+        return sim.predict([ViewInput(views[g // 4, g % 4], g // 4, g % 4, capture.panoramas[g // 4].timestamp_s)
+                            for g in ids])
+
+    blocks = make_blocks(4 * capture.n_panoramas, cfg.blocks.size_views, cfg.blocks.overlap_views)
+    cache = work / f"predictions-{n_panoramas}-{W}x{H}"
+    cache.mkdir(exist_ok=True)
+    preds = []
+    for b in blocks:
+        f = cache / f"block-{b.index:04d}.npz"
+        if not f.exists():
+            arrays, _ = prediction_to_arrays(predict(list(b.view_ids)))
+            np.savez(f, **arrays)
+        with np.load(f) as z:
+            preds.append(prediction_from_arrays(dict(z), {}))
+    return capture, views, blocks, preds, predict
+
+
+class Timer:
+    """Wall and process CPU seconds per stage (CPU time is the fairer number on an oversubscribed machine)."""
+
+    def __init__(self):
+        self.s: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+
+    def __call__(self, name, fn, *a, **kw):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn(*a, **kw)
+        self.s[name] = self.s.get(name, 0.0) + time.perf_counter() - t0
+        self.cpu[name] = self.cpu.get(name, 0.0) + time.process_time() - c0
+        return out
+
+
+def finalize_without_ply_time(fusion: StreamingFusion, ply: str, fcfg, tm: Timer) -> dict:
+    """``fusion.finalize`` with its PLY write timed apart (as ``fusion_ply_io``) and subtracted, so the
+    ``fusion_cleanup`` row is the occupancy cleanup (its chunked re-reads of the raw file included)."""
+    real = rigor.fusion.write_ply
+    t0, c0 = tm.s.get("fusion_ply_io", 0.0), tm.cpu.get("fusion_ply_io", 0.0)
+    rigor.fusion.write_ply = lambda *a, **k: tm("fusion_ply_io", real, *a, **k)
+    try:
+        stats = fusion.finalize(ply, fcfg)
+    finally:
+        rigor.fusion.write_ply = real
+    tm.s["fusion_cleanup"] = tm.s.get("fusion_cleanup", 0.0) - (tm.s["fusion_ply_io"] - t0)
+    tm.cpu["fusion_cleanup"] = tm.cpu.get("fusion_cleanup", 0.0) - (tm.cpu["fusion_ply_io"] - c0)
+    return stats
+
+
+def run_back_end(cfg, views, blocks, preds, predict, tm: Timer) -> dict:
+    """Every back-end stage once, timed per stage into ``tm`` (joint predictions are made but not timed)."""
+    seq = [tm("align", lambda k: align_blocks(preds[k - 1], blocks[k - 1], preds[k], blocks[k], cfg.align).S, k)
+           for k in range(1, len(blocks))]
+    reps = [tm("repair", repair_block, p, list(b.view_ids), cfg.repair) for b, p in zip(blocks, preds)]
+    desc_fn = ClassicalDescriptor(cfg.descriptor.classical).describe
+    desc = tm("describe", lambda: desc_fn(views.reshape((-1,) + views.shape[2:])).reshape(len(views), 4, -1))
+    cands = tm("retrieve", cyclic_candidates, desc, cfg.retrieval)
+    jobs = tm("retrieve", loop_jobs, cands, blocks, cfg.verify)
+    loops = []
+    for j in jobs:
+        joint = predict(j.view_ids)  # the predictor: not timed
+        v = tm("verify", verify_loop, j, joint, preds[j.block_a.index], preds[j.block_b.index], cfg)
+        if v.accepted and v.Z is not None:
+            loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, {}))
+    G = tm("graph", optimize_pose_graph, seq, loops, cfg.graph).G
+    with tempfile.TemporaryDirectory() as tmp:
+        fusion = StreamingFusion(tmp)
+        for b, p, r in zip(blocks, preds, reps):
+            pts, cols = tm("fusion", owner_points, p.depth, p.conf, p.K, r.T_block_cam, p.images, owned_local(b),
+                           G[b.index], b.index, cfg.fusion)
+            tm("fusion_stream_io", fusion.add, pts, cols)
+        stats = tm("fusion_cleanup", finalize_without_ply_time, fusion, f"{tmp}/cloud.ply", cfg.fusion, tm)
+    return {"candidates": len(cands), "jobs": len(jobs), "accepted": len(loops), "points": stats.get("n_kept")}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--panoramas", type=int, default=120)
+    ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "rigor-bench-backend")
+    ap.add_argument("--repeat", type=int, default=1, help="timed repetitions (the best is reported)")
+    args = ap.parse_args()
+    cfg = bench_config()
+    t0 = time.perf_counter()
+    capture, views, blocks, preds, predict = prepare(args.work, args.panoramas, cfg)
+    print(f"{datetime.datetime.now().isoformat(timespec='seconds')} | {platform.node()} {platform.machine()} "
+          f"{platform.processor() or ''} | {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f} | "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+    print(f"{capture.n_panoramas} panoramas, {len(blocks)} blocks, views {W}x{H}; inputs prepared in "
+          f"{time.perf_counter() - t0:.0f} s (untimed)")
+    best = cpu = None
+    for _ in range(args.repeat):
+        tm = Timer()
+        info = run_back_end(cfg, views, blocks, preds, predict, tm)
+        best = tm.s if best is None else {k: min(best[k], tm.s[k]) for k in best}
+        cpu = tm.cpu if cpu is None else {k: min(cpu[k], tm.cpu[k]) for k in cpu}
+    P = capture.n_panoramas
+    print(f"loops: {info['candidates']} candidates, {info['jobs']} verified, {info['accepted']} accepted; "
+          f"{info['points']} fused points; load after {os.getloadavg()[0]:.2f}")
+    print(f"  {'stage':20s} {'wall ms/pano':>12s} {'cpu ms/pano':>12s}   wall s total")
+    for k in best:
+        print(f"  {k:20s} {1e3 * best[k] / P:12.2f} {1e3 * cpu[k] / P:12.2f}   {best[k]:.2f}")
+    compute = [k for k in best if not k.endswith("_io")]
+    wall, cpu_t = (sum(d[k] for k in compute) for d in (best, cpu))
+    print(f"  {'TOTAL (compute)':20s} {1e3 * wall / P:12.2f} {1e3 * cpu_t / P:12.2f}   "
+          f"(target <= 50 ms/panorama on 2 cores; *_io rows excluded)")
+
+
+if __name__ == "__main__":
+    main()
