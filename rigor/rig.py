@@ -49,9 +49,17 @@ class RigFit:
     reason: str = ""
 
 
+MEDIAN_SAMPLES = 1 << 16
+
+
 def center_threshold(depth: np.ndarray, cfg: RepairConfig) -> float:
-    """``tau_c = center_depth_ratio x median`` of the finite positive depths (any shape), else the fallback."""
-    d = np.asarray(depth)
+    """``tau_c = center_depth_ratio x median`` of the finite positive depths (any shape), else the fallback.
+
+    Above ``MEDIAN_SAMPLES`` pixels the median is taken over an evenly spaced subset (by index, no RNG):
+    it scales a loose 5 % threshold, and the exact one was 3/4 of the repair stage's time."""
+    d = np.asarray(depth).ravel()
+    if d.size > MEDIAN_SAMPLES:
+        d = d[(np.arange(MEDIAN_SAMPLES, dtype=np.int64) * d.size) // MEDIAN_SAMPLES]
     with np.errstate(invalid="ignore"):
         pos = d[np.isfinite(d) & (d > 0)]
     if pos.size == 0:

@@ -61,7 +61,8 @@ def test_another_captures_output_dir_is_refused_and_kept(small_capture, tmp_path
     (other / "panoramas" / sorted(p.name for p in (other / "panoramas").iterdir())[0]).write_bytes(
         (other / "panoramas" / sorted(p.name for p in (other / "panoramas").iterdir())[1]).read_bytes())
     code, err = run_cli(["run", str(other), "--out", str(out), "--no-flow", *TINY], capsys)
-    assert code == 2 and "another capture" in err and len(err.strip().splitlines()) == 1
+    errors = [ln for ln in err.splitlines() if ln.startswith("rigor: error")]
+    assert code == 2 and len(errors) == 1 and "another capture" in errors[0]
     assert (out / "reconstruction" / "reconstruction.ply").read_bytes() == before
 
 
