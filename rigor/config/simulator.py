@@ -63,13 +63,13 @@ class SimulatorConfig(Section):
     drift_scale_sigma_per_m: float = Field(
         0.004, ge=0, description="std of each prediction's scale-drift rate, log scale per metre of path")
     drift_yaw_sigma_deg_per_m: float = Field(
-        0.15, ge=0, description="std of each prediction's yaw-drift rate, degrees per metre of path")
+        0.3, ge=0, description="std of each prediction's yaw-drift rate, degrees per metre of path")
     drift_turn_gain_sigma: float = Field(
         0.01, ge=0, description="std of the relative error of turned yaw (0.01: a 90° turn reads 90±0.9°)")
     drift_bias_scale_per_m: float = Field(
         0.001, ge=0, description="capture-wide scale-drift bias (sign drawn from seed), log per metre")
     drift_bias_yaw_deg_per_m: float = Field(
-        0.05, ge=0, description="capture-wide yaw-drift bias (sign drawn from seed), degrees per metre")
+        0.2, ge=0, description="capture-wide yaw-drift bias (sign drawn from seed), degrees per metre")
 
     # --- per-view pose and intrinsics ----------------------------------------------------------------
     pose_noise_center_m: float = Field(0.01, ge=0, description="std of each view's centre noise per axis, m")

@@ -1,6 +1,7 @@
 """Stage units of the back end: sequential alignment, rig repair, pose graph, fusion."""
 from __future__ import annotations
 
+import hashlib
 import tempfile
 
 import numpy as np
@@ -9,7 +10,7 @@ from rigor.align import align_blocks
 from rigor.blocks import Block
 from rigor.fusion import StreamingFusion, owner_points
 from rigor.geometry.sim3 import Sim3
-from rigor.io.store import ArtifactRef, make_key
+from rigor.io.store import ArtifactRef, canonical_json, make_key
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.loops import read_verification
 from rigor.pipeline.recipe import VERSIONS, cfg_json, load_prediction
@@ -76,9 +77,16 @@ def read_transforms(ctx: RunContext, graph_ref: ArtifactRef, which: str = "G") -
     return [Sim3.from_json(d) for d in attrs[which]]
 
 
+def graph_digest(ctx: RunContext, graph_ref: ArtifactRef) -> str:
+    """Content digest of the optimised block transforms G (all that fuse reads from the graph), so that a
+    change upstream which leaves G as it was (e.g. a threshold that flips no loop) reuses the cloud."""
+    _, attrs = ctx.store.read(graph_ref)
+    return "G:" + hashlib.sha256(canonical_json(attrs["G"]).encode()).hexdigest()
+
+
 def fuse(ctx: RunContext, blocks: list[Block], pred_refs, repair_ref: ArtifactRef, graph_ref: ArtifactRef) -> ArtifactRef:
     key = make_key("fuse", VERSIONS["fuse"], {"fusion": cfg_json(ctx.cfg.fusion)}, None,
-                   [r.key for r in pred_refs] + [repair_ref.key, graph_ref.key])
+                   [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref)])
 
     def compute():
         G = read_transforms(ctx, graph_ref)

@@ -1,8 +1,6 @@
-"""Integration: a real `prefect server start`, a process work pool and worker, a deployment from this
-repo, two concurrent flow runs through it; deploy/prefect.yaml registered against the same server.
-
-To run the real pipeline instead of the fixture flow, point ENTRYPOINT/DEPLOYMENT at
-flows/reconstruct.py:reconstruct_sequence and make ``_flow_params`` return two small captures.
+"""Integration: a real `prefect server start`, a process work pool and worker, a deployment of
+flows/reconstruct.py:reconstruct_sequence from this repo, two small captures reconstructed concurrently
+through it into one shared artifact store; deploy/prefect.yaml registered against the same server.
 """
 from __future__ import annotations
 
@@ -15,20 +13,23 @@ import subprocess
 import sys
 import time
 import urllib.request
+from datetime import datetime
 from pathlib import Path
 
 import pytest
 
+from flows_cases import OUTPUTS, small_config
 from rigor.io import runlog
 from rigor.io.store import ArtifactStore
 
 REPO = Path(__file__).resolve().parents[2]
 PREFECT = str(Path(sys.executable).parent / "prefect")
 DRIVER = str(Path(__file__).with_name("server_driver.py"))
-ENTRYPOINT = "tests/flows/flow_fixture.py:store_fixture"
-DEPLOYMENT = "store-fixture/fixture-test"
+ENTRYPOINT = "flows/reconstruct.py:reconstruct_sequence"
+DEPLOYMENT = "reconstruct-sequence/flows-test"
 POOL = "test-pool"
-HEALTH_TIMEOUT_S, RUNS_TIMEOUT_S = 120, 300
+HEALTH_TIMEOUT_S, RUNS_TIMEOUT_S = 120, 420
+SEQUENCES = [(16, 1), (16, 2)]  # (panoramas, seed) of the two captures
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(not Path(PREFECT).exists(), reason="no prefect CLI")]
 
@@ -110,40 +111,59 @@ def stack(tmp_path):
         s.close()
 
 
-def _flow_params(tmp: Path) -> list[dict]:
-    return [{"store": str(tmp / "store"), "out": str(tmp / f"run-{i}"), "seed": i,
-             "barrier": str(tmp / "barrier"), "parties": 2} for i in range(2)]
+@pytest.fixture(scope="module")
+def captures(tmp_path_factory) -> list[Path]:
+    from rigor.synthetic.capture_writer import synthesize_capture
+
+    root = tmp_path_factory.mktemp("captures")
+    for n, seed in SEQUENCES:
+        synthesize_capture(root / f"seed-{seed}", world="loop", n_panoramas=n, size=(256, 128), seed=seed,
+                           gt_vis_width=64)
+    return [root / f"seed-{seed}" for _, seed in SEQUENCES]
 
 
-def test_deployment_runs_two_flow_runs_concurrently(stack, tmp_path):
+def _flow_params(tmp: Path, captures: list[Path]) -> list[dict]:
+    config = small_config().model_dump(mode="json")
+    return [{"capture": str(c), "out": str(tmp / f"run-{i}"), "config": config, "store": str(tmp / "store")}
+            for i, c in enumerate(captures)]
+
+
+def test_deployment_runs_two_reconstructions_concurrently(stack, captures, tmp_path):
     t_server = stack.start_server()
     for pool in (POOL, "rigor-cpu", "rigor-gpu"):
         stack.cli("work-pool", "create", pool, "--type", "process")
     name = DEPLOYMENT.split("/")[1]
     stack.driver("deploy", str(REPO), ENTRYPOINT, name, POOL)
 
-    yaml_targets = ["--all"] if (REPO / "flows" / "reconstruct.py").exists() else ["-n", "watch-drop-folder"]
-    stack.cli("--no-prompt", "deploy", *yaml_targets, "--prefect-file", "deploy/prefect.yaml")
+    stack.cli("--no-prompt", "deploy", "--all", "--prefect-file", "deploy/prefect.yaml")
     watch = stack.driver("inspect", "watch-drop-folder/watch-drop-folder")
     assert watch["pool"] == "rigor-gpu" and watch["entrypoint"] == "flows/watch.py:watch_drop_folder"
     assert any("*/15 * * * *" in s for s in watch["schedules"])
     assert watch["pull_steps"][0]["prefect.deployments.steps.set_working_directory"]["directory"] == str(REPO)
+    cpu = stack.driver("inspect", "reconstruct-sequence/reconstruct-sequence-cpu")
+    assert cpu["pool"] == "rigor-cpu" and cpu["entrypoint"] == ENTRYPOINT
 
     stack.spawn("worker", [PREFECT, "worker", "start", "--pool", POOL, "--type", "process", "--limit", "2"],
-                stack.client_env)
+                {**stack.client_env, "PREFECT_WORKER_QUERY_SECONDS": "2"})
+    params = _flow_params(tmp_path, captures)
     t0 = time.monotonic()
-    result = stack.driver("run", DEPLOYMENT, str(RUNS_TIMEOUT_S),
-                          *[json.dumps(p) for p in _flow_params(tmp_path)])
+    result = stack.driver("run", DEPLOYMENT, str(RUNS_TIMEOUT_S), *[json.dumps(p) for p in params])
     t_runs = time.monotonic() - t0
-    print(f"\nserver start {t_server:.1f} s, two concurrent flow runs {t_runs:.1f} s")
+    print(f"\nserver start {t_server:.1f} s, two concurrent reconstructions {t_runs:.1f} s")
     states = [r["state"] for r in result["runs"]]
     assert states == ["Completed", "Completed"], f"{states}\n{stack.log('worker')}"
+    starts = [datetime.fromisoformat(r["start"]) for r in result["runs"]]
+    ends = [datetime.fromisoformat(r["end"]) for r in result["runs"]]
+    assert max(starts) < min(ends), f"the two flow runs did not overlap: {result['runs']}"
 
     store = ArtifactStore(str(tmp_path / "store"))
-    for p in _flow_params(tmp_path):
-        record = runlog.load(p["out"])
-        assert record.status == "completed" and record.units[0].status == "executed"
-        assert store.is_valid("fixture", record.units[0].key)
-        met = json.loads((Path(p["out"]) / "barrier.json").read_text())["met"]
-        assert met, "the two flow runs never ran at the same time"
+    for p in params:
+        out = Path(p["out"])
+        record = runlog.load(out)
+        assert record.status == "completed" and record.store == store.url
+        assert record.units and {u.status for u in record.units} == {"executed"}, record.totals()
+        assert all(store.is_valid(u.kind, u.key) for u in record.units)
+        for f in (*OUTPUTS, "report.html", "summary.json"):
+            assert (out / "reconstruction" / f).stat().st_size > 0, f
+        assert (out / "eval" / "metrics.json").exists()
     shutil.rmtree(tmp_path / "store", ignore_errors=True)
