@@ -30,6 +30,7 @@ class RunContext:
     capture_key: str
     progress: Callable[[str, int, int], None] | None = None
     counters: dict = field(default_factory=dict)
+    report_inputs: dict = field(default_factory=dict)
     # One predictor call at a time: a GPU serialises them anyway, and ray casting shares one scene.
     predict_lock: threading.Lock = field(default_factory=threading.Lock)
 

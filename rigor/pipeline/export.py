@@ -72,14 +72,14 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
     loops = [(v["candidate"]["pano_a"], v["candidate"]["pano_b"], v["verification"]["accepted"]) for v in verifications]
     block_loops = [(v["verification"]["block_a"], v["verification"]["block_b"], v["verification"]["accepted"])
                    for v in verifications]
-    notices = [n for n in [simulated_notice(ctx.predictor.identity)] if n]
-    write_report(out / "report.html", title=f"rigor reconstruction — {ctx.capture.root}", notices=notices,
-                 summary=summary, trajectory=trajectory_svg(centres, loops),
-                 graph=loop_graph_svg(len(blocks), block_loops),
-                 repair_stats=[{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
-                 loop_rows=[{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
-                            for r in rows],
-                 timings=ctx.runlog.stage_timings(), metrics=None)
+    ctx.report_inputs = {
+        "title": f"rigor reconstruction — {ctx.capture.root}",
+        "notices": [n for n in [simulated_notice(ctx.predictor.identity)] if n], "summary": summary,
+        "trajectory": trajectory_svg(centres, loops), "graph": loop_graph_svg(len(blocks), block_loops),
+        "repair_stats": [{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
+        "loop_rows": [{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
+                      for r in rows]}
+    write_run_report(ctx, out / "report.html", None)
     final = ctx.out_dir / "reconstruction"
     old = ctx.out_dir / "reconstruction.old"
     shutil.rmtree(old, ignore_errors=True)
@@ -88,3 +88,8 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
     out.rename(final)
     shutil.rmtree(old, ignore_errors=True)
     return summary
+
+
+def write_run_report(ctx: RunContext, path: Path, metrics: dict | None) -> None:
+    """(Re)write report.html from the inputs the export gathered, with the evaluation when there is one."""
+    write_report(path, **ctx.report_inputs, timings=ctx.runlog.stage_timings(), metrics=metrics)

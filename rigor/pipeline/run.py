@@ -13,7 +13,7 @@ from typing import Callable
 from rigor.pipeline.backend import align, fuse, graph, repair
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.evaluate import evaluate_against_capture
-from rigor.pipeline.export import export_outputs
+from rigor.pipeline.export import export_outputs, write_run_report
 from rigor.pipeline.loops import describe_chunk, joint_predict, jobs_from, retrieve, verify
 from rigor.pipeline.prepare import record_backends
 from rigor.pipeline.recipe import blocks_of, n_chunks, predict_block, render_chunk
@@ -65,4 +65,6 @@ def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
     fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
     summary = export_outputs(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
     metrics = mapper("evaluate", partial(evaluate_against_capture, ctx), [()])[0]
+    if metrics is not None:
+        write_run_report(ctx, ctx.out_dir / "reconstruction" / "report.html", metrics)
     return {"summary": summary, "metrics": metrics}

@@ -33,7 +33,8 @@ def test_run_writes_the_output_contract(small_capture, tmp_path):
     assert np.loadtxt(rec / "camera_poses.txt").shape == (96, 16)
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "completed" and run["backends"]["predictor"]["simulated"] is True
-    assert "SIMULATED" in (rec / "report.html").read_text()
+    report = (rec / "report.html").read_text()
+    assert "SIMULATED" in report and "ate_rmse_m" in report and "<svg" in report
 
 
 @pytest.mark.slow
