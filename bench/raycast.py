@@ -19,16 +19,9 @@ from rigor.geometry.views import pano_rotation_from_heading
 from rigor.synthetic.loopworld import loop_world_params
 from rigor.synthetic.raycast import Renderer, equirect_dirs_flat, rotate_dirs
 from rigor.synthetic.worlds import world_from_params
+from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
 
 
-def _median_ms(fn, runs: int) -> float:
-    fn()  # warm-up (BVH build, caches)
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(times))
 
 
 def main() -> None:
@@ -43,9 +36,9 @@ def main() -> None:
     crowd = Renderer(world_from_params(params))
     d = rotate_dirs(equirect_dirs_flat(w, h), T[:3, :3])
     o = np.broadcast_to(T[:3, 3], d.shape)
-    cast = _median_ms(lambda: static.static_range(o, d), args.runs)
-    full = _median_ms(lambda: static.render_equirect(T, w, h, 0.0), args.runs)
-    ppl = _median_ms(lambda: crowd.render_equirect(T, w, h, 0.0), args.runs)
+    cast = median_ms(lambda: static.static_range(o, d), args.runs)
+    full = median_ms(lambda: static.render_equirect(T, w, h, 0.0), args.runs)
+    ppl = median_ms(lambda: crowd.render_equirect(T, w, h, 0.0), args.runs)
     print(f"{datetime.date.today().isoformat()} {platform.node()} nproc={os.cpu_count()} loop world "
           f"{static.world.n_triangles} triangles, {w}x{h} equirect: cast {cast:.1f} ms, render {full:.1f} ms, "
           f"render with 3 people {ppl:.1f} ms (median of {args.runs})")

@@ -17,16 +17,9 @@ import numpy as np
 
 from rigor.config.stages import RenderConfig
 from rigor.render import _maps, _remap_maps, equirect_mask_to_views, equirect_to_views
+from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
 
 
-def _median_ms(fn, runs: int) -> float:
-    fn()  # warm
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
 
 
 def main() -> None:
@@ -45,8 +38,8 @@ def main() -> None:
     t0 = time.perf_counter()
     equirect_to_views(pano, cfg)
     first_ms = 1e3 * (time.perf_counter() - t0)
-    views_ms = _median_ms(lambda: equirect_to_views(pano, cfg), args.runs)
-    mask_ms = _median_ms(lambda: equirect_mask_to_views(mask, cfg), args.runs)
+    views_ms = median_ms(lambda: equirect_to_views(pano, cfg), args.runs)
+    mask_ms = median_ms(lambda: equirect_mask_to_views(mask, cfg), args.runs)
 
     print(f"date: {dt.datetime.now().astimezone().isoformat(timespec='seconds')}")
     print(f"machine: {platform.node()} {platform.machine()} {platform.processor() or platform.platform()}, "
