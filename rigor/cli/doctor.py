@@ -126,9 +126,9 @@ def _hog_row(has_cv2: bool) -> dict:
                 return hasattr(cv2, "HOGDescriptor")
         ok = hog_available()
     row = {"stage": "masker", "kind": "hog", "package": ok,
-           "package_todo": "this OpenCV has no HOG (OpenCV 5 main wheels dropped it): install an OpenCV build "
-                           "with HOG in place of opencv-python-headless (opencv-contrib-python-headless "
-                           "5.0.0.93 has it), or use masker kind grounded-sam / none"}
+           "needs": "nothing (OpenCV's built-in HOG people detector, weight-free)",
+           "package_todo": "this OpenCV has no HOG people detector (OpenCV 5 moved it to contrib): install the "
+                           "pinned opencv-python-headless 4.14 (`make env`), or use masker kind grounded-sam / none"}
     return row
 
 
