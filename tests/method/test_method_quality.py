@@ -28,7 +28,7 @@ from rigor.config import load_config
 from rigor.geometry.camera import intrinsics_from_hfov
 from rigor.io.readers import open_capture
 from rigor.io.store import ArtifactStore
-from rigor.retrieval import retrieval_ap
+from rigor.eval.retrieval_ap import retrieval_ap
 from rigor.synthetic import sim_joint as J
 from rigor.synthetic.sim_gt import CaptureGroundTruth
 

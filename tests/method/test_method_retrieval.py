@@ -4,8 +4,8 @@ import pytest
 
 from rigor.config.stages import RetrievalConfig
 from rigor.errors import RigorError
-from rigor.retrieval import (LoopCandidate, average_precision, capture_nms, cyclic_candidates, pair_scores,
-                             recall_at_precision, retrieval_ap, retrieve, single_view_candidates)
+from rigor.eval.retrieval_ap import average_precision, recall_at_precision, retrieval_ap
+from rigor.retrieval import LoopCandidate, capture_nms, cyclic_candidates, pair_scores, retrieve, single_view_candidates
 
 
 def unit(x):
