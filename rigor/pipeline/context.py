@@ -29,7 +29,6 @@ class RunContext:
     runlog: RunLog
     capture_key: str
     progress: Callable[[str, int, int], None] | None = None
-    counters: dict = field(default_factory=dict)
     report_inputs: dict = field(default_factory=dict)
     # One predictor call at a time: a GPU serialises them anyway, and ray casting shares one scene.
     predict_lock: threading.Lock = field(default_factory=threading.Lock)
@@ -69,6 +68,4 @@ class RunContext:
             self.runlog.finish_unit(name, "failed", time.perf_counter() - t0)
             raise
         self.runlog.finish_unit(name, "executed" if executed else "reused", time.perf_counter() - t0)
-        if executed:
-            self.counters[stage] = self.counters.get(stage, 0) + 1
         return ref
