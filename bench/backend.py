@@ -5,7 +5,11 @@ descriptor) + retrieve, verify (the joint prediction excluded), pose graph, fusi
 functions on simulated predictions of a synthetic loop capture at 504x336 per view (views rendered and
 predicted once, before timing). Target: <= 50 ms per panorama on 2 cores, fusion I/O excluded.
 
-Usage: ``python bench/backend.py [--panoramas 120] [--work DIR] [--repeat 1]``. ``DIR`` keeps the
+Usage: ``python bench/backend.py [--panoramas 120] [--work DIR] [--repeat 1] [--cv-threads N] [--profile]``.
+``--cv-threads 1`` makes OpenCV (the descriptor's resize) single-threaded, as ``OPENBLAS_NUM_THREADS=1`` does
+for OpenBLAS: the single-thread CPU numbers (its default pool of one thread per core burns ~50 % more CPU
+on the resize for a little less wall time). ``--profile`` prints the cProfile top functions of the (last)
+timed run. ``DIR`` keeps the
 synthetic capture and the block predictions between runs (default /tmp/rigor-bench-backend). Prints date,
 machine, load and, per stage, wall and process-CPU ms per panorama (CPU time is the fairer number on a shared
 machine; ``*_io`` rows are excluded from the total, ``fusion_cleanup`` is compute). Run it also with
@@ -15,13 +19,16 @@ times slower (and burn CPU spinning) when the cores are oversubscribed.
 from __future__ import annotations
 
 import argparse
+import cProfile
 import datetime
 import os
 import platform
+import pstats
 import tempfile
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 import rigor.fusion
@@ -141,19 +148,29 @@ def main() -> None:
     ap.add_argument("--panoramas", type=int, default=120)
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "rigor-bench-backend")
     ap.add_argument("--repeat", type=int, default=1, help="timed repetitions (the best is reported)")
+    ap.add_argument("--cv-threads", type=int, default=None, help="cv2.setNumThreads (default: OpenCV's)")
+    ap.add_argument("--profile", action="store_true", help="print the cProfile top functions")
     args = ap.parse_args()
+    if args.cv_threads is not None:
+        cv2.setNumThreads(args.cv_threads)
     cfg = bench_config()
     t0 = time.perf_counter()
     capture, views, blocks, preds, predict = prepare(args.work, args.panoramas, cfg)
     print(f"{datetime.datetime.now().isoformat(timespec='seconds')} | {platform.node()} {platform.machine()} "
           f"{platform.processor() or ''} | {os.cpu_count()} cpus, load {os.getloadavg()[0]:.2f} | "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
+          f"cv2 threads {cv2.getNumThreads()}")
     print(f"{capture.n_panoramas} panoramas, {len(blocks)} blocks, views {W}x{H}; inputs prepared in "
           f"{time.perf_counter() - t0:.0f} s (untimed)")
     best = cpu = None
+    prof = cProfile.Profile() if args.profile else None
     for _ in range(args.repeat):
         tm = Timer()
+        if prof is not None:
+            prof.enable()
         info = run_back_end(cfg, views, blocks, preds, predict, tm)
+        if prof is not None:
+            prof.disable()
         best = tm.s if best is None else {k: min(best[k], tm.s[k]) for k in best}
         cpu = tm.cpu if cpu is None else {k: min(cpu[k], tm.cpu[k]) for k in cpu}
     P = capture.n_panoramas
@@ -166,6 +183,8 @@ def main() -> None:
     wall, cpu_t = (sum(d[k] for k in compute) for d in (best, cpu))
     print(f"  {'TOTAL (compute)':20s} {1e3 * wall / P:12.2f} {1e3 * cpu_t / P:12.2f}   "
           f"(target <= 50 ms/panorama on 2 cores; *_io rows excluded)")
+    if prof is not None:  # includes the untimed joint predictions of verify (rigor/synthetic/*)
+        pstats.Stats(prof).sort_stats("tottime").print_stats(25)
 
 
 if __name__ == "__main__":

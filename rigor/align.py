@@ -13,6 +13,7 @@ the edge and say so.
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ import numpy as np
 
 from rigor.backends.protocols import BlockPrediction
 from rigor.blocks import Block, shared_views
+from rigor.cleanup import nth_true, unravel_3d
 from rigor.config.stages import AlignConfig
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3, umeyama
@@ -73,6 +75,12 @@ def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,
     w = np.asarray(w, dtype=np.float64)
     if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 3 or w.shape != src.shape[:1]:
         raise AlignmentError(f"weighted_sim3 needs (M,3), (M,3), (M,), got {src.shape}, {dst.shape}, {w.shape}")
+    return _fit(src, dst, np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T), w, estimator)
+
+
+def _fit(src: np.ndarray, dst: np.ndarray, src_t: np.ndarray, dst_t: np.ndarray, w: np.ndarray,
+         estimator: str) -> Sim3:
+    """:func:`weighted_sim3` on checked shapes, with the (3, M) copies ``src_t``, ``dst_t`` made once."""
     W = float(w.sum())
     if len(src) < 3 or not math.isfinite(W) or W <= 0:
         raise AlignmentError(f"weighted_sim3 needs >= 3 points with positive weight (got {len(src)}, sum {W})")
@@ -84,19 +92,37 @@ def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,
         return _checked(S)
     if estimator != "rms_ratio":
         raise AlignmentError(f"unknown scale estimator {estimator!r}; use 'rms_ratio' or 'umeyama'")
+    return _rms_ratio_fit(src, dst, src_t, dst_t, w, W)
+
+
+def _rms_ratio_fit(src: np.ndarray, dst: np.ndarray, src_t: np.ndarray, dst_t: np.ndarray, w: np.ndarray,
+                   W: float) -> Sim3:
+    """The ``rms_ratio`` fit of :func:`weighted_sim3` given the points both as (M, 3) rows and as (3, M)
+    coordinate rows ``src_t``, ``dst_t`` (the element-wise work runs on the latter: numpy is slow on a
+    length-3 last axis). Same operations, in the same order, as the (M, 3) formulation (bit-identical)."""
     wn = w / W
     mu_s, mu_d = wn @ src, wn @ dst
-    xs, xd = src - mu_s, dst - mu_d
-    var_s = float(wn @ np.einsum("ij,ij->i", xs, xs))
-    var_d = float(wn @ np.einsum("ij,ij->i", xd, xd))
+    xs, xd = src_t - mu_s[:, None], dst_t - mu_d[:, None]
+    var_s = float(wn @ _sq_norms(xs))
+    var_d = float(wn @ _sq_norms(xd))
     if not var_s > 0 or not var_d > 0:
         raise AlignmentError(f"weighted_sim3: degenerate point spread (var_src={var_s}, var_dst={var_d})")
     s = math.sqrt(var_d / var_s)
-    H = (xs * wn[:, None]).T @ xd  # sum w (src - mu_s)(dst - mu_d)^T, 3x3 (the scale does not change R)
+    H = np.multiply(xs, wn, out=xs) @ xd.T  # sum w (src - mu_s)(dst - mu_d)^T, 3x3 (scale does not change R)
     U, _, Vt = np.linalg.svd(H)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0])
     R = Vt.T @ D @ U.T
     return _checked(Sim3(s, R, mu_d - s * R @ mu_s))
+
+
+def _sq_norms(x_t: np.ndarray) -> np.ndarray:
+    """Squared norms (M,) of the columns of (3, M) ``x_t``, summed in the order numpy's
+    ``einsum("ij,ij->i")`` uses for a length-3 axis ((x0² + x2²) + x1²), so results match it bit for bit."""
+    out = x_t[0] * x_t[0]
+    tmp = x_t[2] * x_t[2]
+    out += tmp
+    out += np.multiply(x_t[1], x_t[1], out=tmp)
+    return out
 
 
 def _checked(S: Sim3) -> Sim3:
@@ -105,10 +131,15 @@ def _checked(S: Sim3) -> Sim3:
     return S
 
 
-def _residuals(S: Sim3, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """|dst - S src| per point (M,); a contiguous (3, 3) operand keeps numpy on its fast matmul path."""
-    diff = dst - src @ np.ascontiguousarray((S.s * S.R).T) - S.t
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+def _residuals(S: Sim3, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
+    """|dst - S src| per point (M,) from (3, M) coordinate rows (same values as the (M, 3) product)."""
+    diff = (S.s * S.R) @ src_t
+    np.subtract(dst_t, diff, out=diff)
+    diff -= S.t[:, None]
+    np.multiply(diff, diff, out=diff)
+    r = diff[0] + diff[2]  # the order of _sq_norms
+    r += diff[1]
+    return np.sqrt(r, out=r)
 
 
 def _huber_energy(r: np.ndarray, wn: np.ndarray, delta: float) -> float:
@@ -129,18 +160,21 @@ def irls_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray, cfg: AlignConfig)
     dst = np.asarray(dst, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)
     S = weighted_sim3(src, dst, w, cfg.scale_estimator)
+    src_t, dst_t = np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T)
     wn = w / w.sum()
-    r = _residuals(S, src, dst)
+    r = _residuals(S, src_t, dst_t)
     E = _huber_energy(r, wn, cfg.huber_delta_m)
     best_S, best_E, best_r = S, E, r
     iters = 0
     for iters in range(1, cfg.max_iters + 1):
-        h = np.where(r <= cfg.huber_delta_m, 1.0, cfg.huber_delta_m / np.maximum(r, 1e-300))
+        # = where(r <= delta, 1, delta / max(r, 1e-300)): delta / r >= 1 exactly when r <= delta
+        h = np.maximum(r, 1e-300)
+        np.minimum(np.divide(cfg.huber_delta_m, h, out=h), 1.0, out=h)
         try:
-            S_new = weighted_sim3(src, dst, w * h, cfg.scale_estimator)
+            S_new = _fit(src, dst, src_t, dst_t, w * h, cfg.scale_estimator)
         except AlignmentError:
             break  # reweighting emptied the fit: keep the best estimate so far
-        r_new = _residuals(S_new, src, dst)
+        r_new = _residuals(S_new, src_t, dst_t)
         E_new = _huber_energy(r_new, wn, cfg.huber_delta_m)
         step = abs(S_new.s - S.s) + float(np.linalg.norm(S_new.t - S.t))
         small = step < cfg.tol and float(rotation_angle_deg(S.R, S_new.R)) < ROTATION_STEP_TOL_DEG
@@ -177,17 +211,43 @@ def block_correspondences(pred_prev: BlockPrediction, prev: Block, pred_next: Bl
     if c1.shape != c2.shape or d1.shape != c1.shape or d2.shape != c2.shape:
         raise AlignmentError(f"shared views differ in size: {d1.shape} vs {d2.shape}")
     thr = cfg.conf_ratio * min(_median_conf(c1), _median_conf(c2))
-    with np.errstate(invalid="ignore"):
-        mask = (c1 > thr) & (c2 > thr) & (d1 > 0) & (d2 > 0) & (d1 < np.inf) & (d2 < np.inf)
-    flat = np.flatnonzero(mask)
-    if 0 < cfg.max_points < flat.size:
-        flat = flat[(np.arange(cfg.max_points, dtype=np.int64) * flat.size) // cfg.max_points]
-    v, r, c = np.unravel_index(flat, mask.shape)
+    mask = _used_mask(c1, c2, d1, d2, thr)
+    n_used = int(np.count_nonzero(mask))
+    if 0 < cfg.max_points < n_used:  # = flatnonzero(mask)[ranks], without listing every used pixel
+        flat = nth_true(mask, (np.arange(cfg.max_points, dtype=np.int64) * n_used) // cfg.max_points)
+    else:
+        flat = np.flatnonzero(mask)
+    v, r, c = unravel_3d(flat, mask.shape)
     src = _backproject_pixels(d2.reshape(-1)[flat], v, r, c, pred_next.K[jn], pred_next.T_block_cam[jn])
     dst = _backproject_pixels(d1.reshape(-1)[flat], v, r, c, pred_prev.K[ip], pred_prev.T_block_cam[ip])
     w = np.sqrt(c1.reshape(-1)[flat].astype(np.float64) * c2.reshape(-1)[flat].astype(np.float64))
-    good = np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1) & np.isfinite(w)
-    return src[good], dst[good], w[good]
+    good = np.isfinite(src).all(axis=0) & np.isfinite(dst).all(axis=0) & np.isfinite(w)
+    if not good.all():
+        src, dst, w = src[:, good], dst[:, good], w[good]
+    return np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T), w  # (M, 3) rows, as documented
+
+
+def _used_mask(c1: np.ndarray, c2: np.ndarray, d1: np.ndarray, d2: np.ndarray, thr: float) -> np.ndarray:
+    """(V, h, w) bool ``c1 > thr & c2 > thr & 0 < d1 < inf & 0 < d2 < inf``, built view by view into
+    preallocated buffers (cache-sized temporaries; the same comparisons as the one-line expression)."""
+    mask = np.empty(c1.shape, dtype=bool)
+    tmp = np.empty(c1.shape[1:], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for k in range(len(c1)):
+            m = mask[k]
+            np.greater(c1[k], thr, out=m)
+            for arr, op, val in ((c2, np.greater, thr), (d1, np.greater, 0), (d2, np.greater, 0),
+                                 (d1, np.less, np.inf), (d2, np.less, np.inf)):
+                m &= op(arr[k], val, out=tmp)
+    return mask
+
+
+@functools.lru_cache(maxsize=16)
+def _even_index(size: int, n: int) -> np.ndarray:
+    """``(arange(n) * size) // n``: n evenly spaced indices of ``size`` values (cached, read-only)."""
+    idx = (np.arange(n, dtype=np.int64) * size) // n
+    idx.setflags(write=False)
+    return idx
 
 
 def _median_conf(conf: np.ndarray) -> float:
@@ -195,8 +255,10 @@ def _median_conf(conf: np.ndarray) -> float:
     median only scales a loose floor, and the exact one costs a partition of ~2.7 M values)."""
     flat = conf.ravel()
     if flat.size > MEDIAN_SAMPLES:
-        flat = flat[(np.arange(MEDIAN_SAMPLES, dtype=np.int64) * flat.size) // MEDIAN_SAMPLES]
-    flat = flat[np.isfinite(flat)]
+        flat = flat[_even_index(flat.size, MEDIAN_SAMPLES)]
+    finite = np.isfinite(flat)
+    if not finite.all():
+        flat = flat[finite]
     if flat.size == 0:
         raise AlignmentError("shared views have no finite confidence")
     return float(np.median(flat))
@@ -204,20 +266,23 @@ def _median_conf(conf: np.ndarray) -> float:
 
 def _backproject_pixels(d: np.ndarray, v: np.ndarray, r: np.ndarray, c: np.ndarray, K: np.ndarray,
                         T: np.ndarray) -> np.ndarray:
-    """Block-frame points (M, 3) of pixels (row r, column c) of views v (sorted) with z-depths d.
+    """Block-frame points as (3, M) coordinate rows, of pixels (row r, column c) of views v (sorted) with
+    z-depths d.
 
     Same formula as rigor.geometry.camera.backproject_depth (``X = R K^-1 [u, v, 1] d + c``), evaluated
-    only at the used pixels, with per-view K (V, 3, 3) and camera-to-block T (V, 4, 4).
+    only at the used pixels, with per-view K (V, 3, 3) and camera-to-block T (V, 4, 4). The products equal
+    the (M, 3) ``(pix d) @ (R K^-1)^T`` formulation bit for bit.
     """
-    out = np.empty((len(d), 3))
+    d = d.astype(np.float64)
+    pd = np.stack([c * d, r * d, d])  # (3, M): [u, v, 1] d
+    out = np.empty((3, len(d)))
     bounds = np.searchsorted(v, np.arange(len(K) + 1))
     for k in range(len(K)):
         sl = slice(bounds[k], bounds[k + 1])
         if sl.start == sl.stop:
             continue
-        pix = np.stack([c[sl], r[sl], np.ones(sl.stop - sl.start)], axis=1).astype(np.float64)
-        A = np.ascontiguousarray((T[k, :3, :3] @ np.linalg.inv(K[k])).T)  # R K^-1, one 3x3 per view
-        out[sl] = (pix * d[sl].astype(np.float64)[:, None]) @ A + T[k, :3, 3]
+        A = T[k, :3, :3] @ np.linalg.inv(K[k])  # R K^-1, one 3x3 per view
+        out[:, sl] = A @ pd[:, sl] + T[k, :3, 3][:, None]
     return out
 
 

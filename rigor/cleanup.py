@@ -3,8 +3,9 @@
 Voxel index ``floor(p / voxel)``. A voxel is kept iff it holds ``>= min_points`` points and at least
 ``min_neighbors`` occupied voxels lie in its 3x3x3 neighbourhood (26-connectivity, counting itself).
 All points of a kept voxel are kept (no downsampling). Vectorised: shifted integer voxel coordinates are
-hashed to one int64 key, occupied keys found with ``np.unique``, the 27 neighbours looked up with
-``searchsorted``.
+hashed to one int64 key, occupied keys found by sorting, the 27 neighbours and each point's voxel looked
+up in a dense per-voxel byte table when the grid is small enough (:func:`dense_table`), else with
+``searchsorted`` (same results).
 """
 from __future__ import annotations
 
@@ -17,6 +18,41 @@ _OFFSETS = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij
 
 
 CHUNK_POINTS = 1 << 20
+DENSE_MIN_VOXELS = 1 << 24  # a dense per-voxel table of up to this many bytes is always fine ...
+DENSE_BYTES_PER_POINT = 16  # ... and up to this many bytes per input point (else sorted-key lookups)
+
+_BYTE_SELECT = np.zeros((256, 8), dtype=np.int64)  # [b, j]: position of the j-th set bit of byte b (LSB first)
+for _b in range(256):
+    _bits = [i for i in range(8) if _b >> i & 1]
+    _BYTE_SELECT[_b, :len(_bits)] = _bits
+del _b, _bits
+
+
+def nth_true(mask: np.ndarray, ranks: np.ndarray) -> np.ndarray:
+    """``np.flatnonzero(mask)[ranks]`` without materialising every True index.
+
+    ``mask`` bool, any shape (C order); ``ranks`` (P,) int, each in ``[0, count_nonzero(mask))`` (sorted
+    ranks are fastest). Returns (P,) int64 flat indices. The mask is bit-packed (8 pixels a byte), the
+    byte holding each rank found on the cumulative popcounts, the bit in it from a table: exact integer
+    work, about 3x faster than ``flatnonzero`` on dense masks of millions of pixels.
+    """
+    packed = np.packbits(np.ascontiguousarray(mask).reshape(-1), bitorder="little")
+    counts = np.bitwise_count(packed)
+    cum = np.cumsum(counts, dtype=np.int64)
+    ranks = np.asarray(ranks, dtype=np.int64)
+    byte = np.searchsorted(cum, ranks, side="right")
+    within = ranks - cum[byte] + counts[byte]
+    return byte * 8 + _BYTE_SELECT[packed[byte], within]
+
+
+def unravel_3d(flat: np.ndarray, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``np.unravel_index(flat, shape)`` for a 3-D C-order shape and non-negative int64 ``flat`` (the same
+    integers, by division with remainder; ~3x faster)."""
+    plane = shape[1] * shape[2]
+    a = flat // plane
+    rest = flat - a * plane
+    b = rest // shape[2]
+    return a, b, rest - b * shape[2]
 
 
 def voxel_grid(lo: np.ndarray, hi: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -33,29 +69,89 @@ def voxel_grid(lo: np.ndarray, hi: np.ndarray, voxel_m: float) -> tuple[np.ndarr
 def voxel_keys(points: np.ndarray, voxel_m: float, origin: np.ndarray, dims: np.ndarray) -> np.ndarray:
     """int64 key of ``floor(p / voxel)`` for finite points (N, 3) on the grid of :func:`voxel_grid`,
     computed in chunks (transient memory independent of N)."""
-    keys = np.empty(len(points), dtype=np.int64)
-    for a in range(0, len(points), CHUNK_POINTS):
-        v = np.floor(points[a:a + CHUNK_POINTS].astype(np.float64) / voxel_m).astype(np.int64) - origin
-        keys[a:a + CHUNK_POINTS] = (v[:, 0] * dims[1] + v[:, 1]) * dims[2] + v[:, 2]
+    points = np.asarray(points)
+    return voxel_keys_xyz(points[:, 0], points[:, 1], points[:, 2], voxel_m, origin, dims)
+
+
+def voxel_keys_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray, voxel_m: float, origin: np.ndarray,
+                   dims: np.ndarray) -> np.ndarray:
+    """:func:`voxel_keys` from the coordinate columns (N,) each (strided views are fine): one column at a
+    time, as numpy is slow on a length-3 last axis; the same integer keys."""
+    keys = np.empty(len(x), dtype=np.int64)
+    for a in range(0, len(x), CHUNK_POINTS):
+        k = keys[a:a + CHUNK_POINTS]
+        for axis, col in enumerate((x, y, z)):
+            t = col[a:a + CHUNK_POINTS].astype(np.float64)
+            t /= voxel_m
+            v = np.floor(t, out=t).astype(np.int64)
+            v -= origin[axis]
+            if axis == 0:
+                k[:] = v
+            else:
+                k *= dims[axis]
+                k += v
     return keys
 
 
-def occupied_voxels(sorted_keys: np.ndarray, dims: np.ndarray, cfg: FusionConfig) -> tuple[np.ndarray, np.ndarray]:
-    """From the sorted keys of all points: occupied voxel keys (V,) and whether each is kept (V,) bool."""
+def dense_table(dims: np.ndarray, n_points: int) -> np.ndarray | None:
+    """A zeroed (prod(dims),) uint8 table indexed by voxel key, or None when it would take more than
+    ``max(DENSE_MIN_VOXELS, DENSE_BYTES_PER_POINT x n_points)`` bytes (then the sorted-key lookups are used)."""
+    n = int(np.prod(dims.astype(np.float64)))
+    return np.zeros(n, dtype=np.uint8) if n <= max(DENSE_MIN_VOXELS, DENSE_BYTES_PER_POINT * n_points) else None
+
+
+def occupied_voxels(sorted_keys: np.ndarray, dims: np.ndarray, cfg: FusionConfig,
+                    table: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """From the sorted keys of all points: occupied voxel keys (V,) and whether each is kept (V,) bool.
+    With a zeroed :func:`dense_table` the 27 neighbours are looked up in it (same counts; the table is
+    left marking the occupied voxels), else by binary search in the occupied keys."""
     start = np.flatnonzero(np.r_[True, sorted_keys[1:] != sorted_keys[:-1]])
     occ = sorted_keys[start]
     counts = np.diff(np.r_[start, len(sorted_keys)])
     strides = np.array([dims[1] * dims[2], dims[2], 1], dtype=np.int64)
     neighbours = np.zeros(len(occ), dtype=np.int64)
-    for off in _OFFSETS @ strides:
-        q = occ + off
-        pos = np.minimum(np.searchsorted(occ, q), len(occ) - 1)
-        neighbours += occ[pos] == q
+    if table is not None:
+        table[occ] = 1
+        near = np.zeros(len(occ), dtype=np.uint8)  # <= 27
+        q = np.empty_like(occ)
+        for off in _OFFSETS @ strides:
+            near += table[np.add(occ, off, out=q)]
+        neighbours[:] = near
+    else:
+        neighbours = _sparse_neighbours(occ, strides)
     return occ, (counts >= cfg.cleanup_min_points) & (neighbours >= cfg.cleanup_min_neighbors)
 
 
-def keep_from_keys(keys: np.ndarray, occ: np.ndarray, voxel_ok: np.ndarray) -> np.ndarray:
-    """Per-point keep mask (N,) bool from point keys and the kept occupied voxels."""
+def _sparse_neighbours(occ: np.ndarray, strides: np.ndarray) -> np.ndarray:
+    """Occupied voxels (V,) int64 in the 3x3x3 neighbourhood of each of the sorted unique keys ``occ``.
+    Per (dx, dy) column one binary search for ``key - 1``: the next three occupied keys that are
+    ``<= key + 1`` are exactly the occupied ones of (dz = -1, 0, 1) (9 searches instead of 27)."""
+    V = len(occ)
+    neighbours = np.zeros(V, dtype=np.int64)
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            centre = occ + (dx * strides[0] + dy * strides[1])
+            first = np.searchsorted(occ, centre - 1)
+            for k in range(3):
+                at = first + k
+                neighbours += (at < V) & (occ[np.minimum(at, V - 1)] <= centre + 1)
+    return neighbours
+
+
+def kept_table(table: np.ndarray | None, occ: np.ndarray, voxel_ok: np.ndarray) -> np.ndarray | None:
+    """Reuse a :func:`dense_table` (any content) as the per-key keep flag of the kept occupied voxels."""
+    if table is not None:
+        table[:] = 0
+        table[occ[voxel_ok]] = 1
+    return table
+
+
+def keep_from_keys(keys: np.ndarray, occ: np.ndarray, voxel_ok: np.ndarray,
+                   table: np.ndarray | None = None) -> np.ndarray:
+    """Per-point keep mask (N,) bool from point keys and the kept occupied voxels (or their
+    :func:`kept_table`)."""
+    if table is not None:
+        return table[keys].view(bool)
     return voxel_ok[np.searchsorted(occ, keys)]
 
 
@@ -75,14 +171,15 @@ def occupancy_cleanup_with_stats(points: np.ndarray, colors: np.ndarray | None,
     if colors is not None and len(colors) != len(points):
         raise RigorError(f"cleanup got {len(points)} points but {len(colors)} colours")
     keep = np.zeros(len(points), dtype=bool)
-    finite = np.isfinite(points).all(axis=1)
+    finite = finite_rows(points)
     occ, ok = np.empty(0, np.int64), np.empty(0, bool)
     if finite.any():
-        p = points[finite]
-        origin, dims = voxel_grid(p.min(axis=0), p.max(axis=0), cfg.cleanup_voxel_m)
+        p = points if finite.all() else points[finite]
+        origin, dims = voxel_grid(column_min(p), column_max(p), cfg.cleanup_voxel_m)
         keys = voxel_keys(p, cfg.cleanup_voxel_m, origin, dims)
-        occ, ok = occupied_voxels(np.sort(keys), dims, cfg)
-        keep[finite] = keep_from_keys(keys, occ, ok)
+        table = dense_table(dims, len(keys))
+        occ, ok = occupied_voxels(np.sort(keys), dims, cfg, table)
+        keep[finite] = keep_from_keys(keys, occ, ok, kept_table(table, occ, ok))
     kept = points[keep]
     return keep, cleanup_stats(len(points), kept, len(occ), int(ok.sum()), cfg)
 
@@ -93,5 +190,23 @@ def cleanup_stats(n_input: int, kept: np.ndarray, voxels_input: int, voxels_kept
     return {"n_input": int(n_input), "n_kept": n_kept, "n_removed": int(n_input) - n_kept,
             "voxels_input": int(voxels_input), "voxels_kept": int(voxels_kept), "voxel_m": cfg.cleanup_voxel_m,
             "min_points": cfg.cleanup_min_points, "min_neighbors": cfg.cleanup_min_neighbors,
-            "bounds_min": kept.min(axis=0).astype(float).tolist() if n_kept else None,
-            "bounds_max": kept.max(axis=0).astype(float).tolist() if n_kept else None}
+            "bounds_min": column_min(kept).astype(float).tolist() if n_kept else None,
+            "bounds_max": column_max(kept).astype(float).tolist() if n_kept else None}
+
+
+def column_min(points: np.ndarray) -> np.ndarray:
+    """``points.min(axis=0)`` of (N, 3) points, one column at a time (~10x faster; the same values)."""
+    return np.array([points[:, i].min() for i in range(points.shape[1])], dtype=points.dtype)
+
+
+def column_max(points: np.ndarray) -> np.ndarray:
+    """``points.max(axis=0)`` of (N, 3) points, one column at a time (~10x faster; the same values)."""
+    return np.array([points[:, i].max() for i in range(points.shape[1])], dtype=points.dtype)
+
+
+def finite_rows(points: np.ndarray) -> np.ndarray:
+    """``np.isfinite(points).all(axis=1)`` of (N, 3) points, one column at a time (the same mask)."""
+    out = np.isfinite(points[:, 0])
+    for i in range(1, points.shape[1]):
+        out &= np.isfinite(points[:, i])
+    return out

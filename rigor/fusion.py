@@ -19,7 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from rigor.blocks import Block
-from rigor.cleanup import CHUNK_POINTS, cleanup_stats, keep_from_keys, occupied_voxels, voxel_grid, voxel_keys
+from rigor.cleanup import (CHUNK_POINTS, cleanup_stats, column_max, column_min, dense_table, finite_rows,
+                           keep_from_keys, kept_table, nth_true, occupied_voxels, unravel_3d, voxel_grid,
+                           voxel_keys_xyz)
 from rigor.config.stages import FusionConfig
 from rigor.errors import PredictionError, RigorError
 from rigor.geometry.sim3 import Sim3
@@ -38,8 +40,9 @@ def owned_local(block: Block) -> range:
 def fusion_threshold(conf: np.ndarray, cfg: FusionConfig) -> float:
     """``coef x mean(conf)`` over every pixel of every view of the block (non-finite counted as 0)."""
     c = np.asarray(conf)
-    finite = np.isfinite(c)
-    mean = c.mean(dtype=np.float64) if finite.all() else np.where(finite, c, 0.0).mean(dtype=np.float64)
+    mean = c.mean(dtype=np.float64)  # finite iff every value is (a float64 sum of float32 cannot overflow)
+    if not np.isfinite(mean):
+        mean = np.where(np.isfinite(c), c, 0.0).mean(dtype=np.float64)
     return float(cfg.conf_threshold_coef * mean)
 
 
@@ -64,20 +67,57 @@ def owner_points(depth: np.ndarray, conf: np.ndarray, K: np.ndarray, T_block_cam
     lo, hi = (owned.start, owned.stop) if isinstance(owned, range) else owned
     if not 0 <= lo <= hi <= N:
         raise RigorError(f"block {block_index}: owned views [{lo}, {hi}) outside its {N} views")
-    thr = fusion_threshold(conf, cfg)
-    c, d = conf[lo:hi], depth[lo:hi]
-    eligible = (c >= thr) & (c > cfg.min_conf) & np.isfinite(d) & (d > 0)
-    flat = np.flatnonzero(eligible)
-    n_keep = int(round(cfg.sample_ratio * len(flat)))
-    pick = np.sort(block_rng(cfg, block_index).choice(len(flat), size=n_keep, replace=False))
-    v, r, col = np.unravel_index(flat[pick], eligible.shape)
+    eligible = _eligible(conf[lo:hi], depth[lo:hi], fusion_threshold(conf, cfg), cfg.min_conf)
+    n_eligible = int(np.count_nonzero(eligible))
+    n_keep = int(round(cfg.sample_ratio * n_eligible))
+    pick = np.sort(block_rng(cfg, block_index).choice(n_eligible, size=n_keep, replace=False))
+    flat = nth_true(eligible, pick)  # = flatnonzero(eligible)[pick], (view, row, column) order
+    v, r, col = unravel_3d(flat, eligible.shape)
     v = v + lo
-    Kinv = np.linalg.inv(np.asarray(K, dtype=np.float64))[v]  # (M, 3, 3)
-    pix = np.stack([col, r, np.ones_like(col)], axis=1).astype(np.float64)
-    X_cam = np.einsum("mij,mj->mi", Kinv, pix) * depth[v, r, col].astype(np.float64)[:, None]
-    T = T_block_cam[v]
-    X_block = np.einsum("mij,mj->mi", T[:, :3, :3], X_cam) + T[:, :3, 3]
-    return G.apply(X_block).astype(np.float32), np.ascontiguousarray(images[v, r, col], dtype=np.uint8)
+    at = flat + lo * h * w  # flat pixel index into the block's (N, h, w) maps
+    d_m = depth.reshape(-1)[at] if depth.flags.c_contiguous else depth[v, r, col]
+    X_block = _block_points(np.linalg.inv(np.asarray(K, dtype=np.float64)), T_block_cam, v, r, col,
+                            d_m.astype(np.float64))
+    rgb = images.reshape(-1, 3)[at] if images.flags.c_contiguous else images[v, r, col]
+    return G.apply(X_block).astype(np.float32), np.ascontiguousarray(rgb, dtype=np.uint8)
+
+
+def _eligible(c: np.ndarray, d: np.ndarray, thr: float, min_conf: float) -> np.ndarray:
+    """(n, h, w) bool ``conf >= thr & conf > min_conf & depth finite & depth > 0``, view by view into
+    preallocated buffers. ``conf > min_conf`` is implied (and skipped) when ``thr > min_conf`` in both
+    float64 and float32, whichever precision numpy compares a float32 map with a Python float in."""
+    out = np.empty(c.shape, dtype=bool)
+    tmp = np.empty(c.shape[1:], dtype=bool)
+    check_min = not (thr > min_conf and np.float32(thr) > np.float32(min_conf))
+    with np.errstate(invalid="ignore"):
+        for k in range(len(c)):
+            m = out[k]
+            np.greater_equal(c[k], thr, out=m)
+            if check_min:
+                m &= np.greater(c[k], min_conf, out=tmp)
+            m &= np.isfinite(d[k], out=tmp)
+            m &= np.greater(d[k], 0, out=tmp)
+    return out
+
+
+def _block_points(Kinv: np.ndarray, T: np.ndarray, v: np.ndarray, r: np.ndarray, col: np.ndarray,
+                  d: np.ndarray) -> np.ndarray:
+    """Block-frame points (M, 3) ``R_v K_v^-1 [col, r, 1] d + t_v`` of pixels of views ``v`` (sorted).
+
+    ``Kinv`` (N, 3, 3) float64, ``T`` (N, 4, 4); ``d`` (M,) float64. One pass per view with that view's
+    coefficients as scalars; each 3-term sum is added in the order numpy's ``einsum("mij,mj->mi")`` uses
+    ((j0 + j2) + j1), so the points equal the per-point einsum formulation bit for bit.
+    """
+    out = np.empty((len(d), 3))
+    bounds = np.searchsorted(v, np.arange(len(T) + 1))
+    for k in np.flatnonzero(np.diff(bounds)):
+        sl = slice(bounds[k], bounds[k + 1])
+        u, y, z = col[sl].astype(np.float64), r[sl].astype(np.float64), d[sl]
+        A, R, t = Kinv[k], T[k, :3, :3], T[k, :3, 3]
+        cam = [(A[i, 0] * u + A[i, 2] * 1.0 + A[i, 1] * y) * z for i in range(3)]
+        for i in range(3):
+            out[sl, i] = (R[i, 0] * cam[0] + R[i, 2] * cam[2]) + R[i, 1] * cam[1] + t[i]
+    return out
 
 
 class StreamingFusion:
@@ -104,10 +144,11 @@ class StreamingFusion:
         rec = np.empty(len(points), dtype=VERTEX)
         rec["x"], rec["y"], rec["z"] = points[:, 0], points[:, 1], points[:, 2]
         rec["red"], rec["green"], rec["blue"] = colors[:, 0], colors[:, 1], colors[:, 2]
-        fin = points[np.isfinite(points).all(axis=1)]
+        f = finite_rows(points)
+        fin = points if f.all() else points[f]
         if len(fin):
-            self._lo = np.minimum(self._lo, fin.min(axis=0))
-            self._hi = np.maximum(self._hi, fin.max(axis=0))
+            self._lo = np.minimum(self._lo, column_min(fin))
+            self._hi = np.maximum(self._hi, column_max(fin))
         with open(self.raw_path, "ab") as f:
             f.write(rec.tobytes())
         self.n_points += len(points)
@@ -122,36 +163,52 @@ class StreamingFusion:
                 yield off, rec
                 off += len(rec)
 
+    def _voxelise(self, cfg: FusionConfig):
+        """First pass over the raw file: voxel keys (n,) int64 (0 where not finite), finite mask (n,), the
+        occupied voxels and their keep flags (:func:`rigor.cleanup.occupied_voxels`) and the dense table
+        (or None) that marks the occupied voxels."""
+        n = self.n_points
+        finite = np.zeros(n, dtype=bool)
+        keys = np.zeros(n, dtype=np.int64)
+        occ, ok, table = np.empty(0, np.int64), np.empty(0, bool), None
+        if not np.isfinite(self._lo).all():
+            return keys, finite, occ, ok, table
+        origin, dims = voxel_grid(self._lo, self._hi, cfg.cleanup_voxel_m)
+        for off, rec in self._chunks():
+            x, y, z = rec["x"], rec["y"], rec["z"]
+            f = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+            finite[off:off + len(rec)] = f
+            if f.all():
+                keys[off:off + len(rec)] = voxel_keys_xyz(x, y, z, cfg.cleanup_voxel_m, origin, dims)
+            else:
+                keys[off:off + len(rec)][f] = voxel_keys_xyz(x[f], y[f], z[f], cfg.cleanup_voxel_m, origin, dims)
+        sorted_keys = keys[finite]
+        sorted_keys.sort()
+        table = dense_table(dims, len(sorted_keys))
+        occ, ok = occupied_voxels(sorted_keys, dims, cfg, table)
+        return keys, finite, occ, ok, table
+
     def finalize(self, ply_path: str | Path, cfg: FusionConfig) -> dict:
         """Occupancy cleanup over all added points, then the binary PLY at ``ply_path`` (atomic).
         Returns the cleanup stats (JSON dict) plus ``n_blocks``."""
         n = self.n_points
-        finite = np.zeros(n, dtype=bool)
-        keys = np.zeros(n, dtype=np.int64)
-        occ, ok = np.empty(0, np.int64), np.empty(0, bool)
-        if np.isfinite(self._lo).all():
-            origin, dims = voxel_grid(self._lo, self._hi, cfg.cleanup_voxel_m)
-            for off, rec in self._chunks():
-                xyz = np.stack([rec["x"], rec["y"], rec["z"]], axis=1)
-                f = np.isfinite(xyz).all(axis=1)
-                finite[off:off + len(rec)] = f
-                keys[off:off + len(rec)][f] = voxel_keys(xyz[f], cfg.cleanup_voxel_m, origin, dims)
-            sorted_keys = keys[finite]
-            sorted_keys.sort()
-            occ, ok = occupied_voxels(sorted_keys, dims, cfg)
-            del sorted_keys
+        keys, finite, occ, ok, table = self._voxelise(cfg)
         keep = finite.copy()
-        for a in range(0, n, CHUNK_POINTS):
-            keep[a:a + CHUNK_POINTS] &= keep_from_keys(keys[a:a + CHUNK_POINTS], occ, ok)
-        del keys, finite
+        if len(occ):
+            table = kept_table(table, occ, ok)
+            for a in range(0, n, CHUNK_POINTS):
+                keep[a:a + CHUNK_POINTS] &= keep_from_keys(keys[a:a + CHUNK_POINTS], occ, ok, table)
+        del keys, finite, table
         pts = np.empty((int(keep.sum()), 3), dtype=np.float32)
         cols = np.empty((len(pts), 3), dtype=np.uint8)
         at = 0
         for off, rec in self._chunks():
-            r = rec[keep[off:off + len(rec)]]
-            pts[at:at + len(r)] = np.stack([r["x"], r["y"], r["z"]], axis=1)
-            cols[at:at + len(r)] = np.stack([r["red"], r["green"], r["blue"]], axis=1)
-            at += len(r)
+            m = keep[off:off + len(rec)]
+            k = int(np.count_nonzero(m))
+            for out, names in ((pts, ("x", "y", "z")), (cols, ("red", "green", "blue"))):
+                for i, name in enumerate(names):  # field by field: much faster than rec[m] on 15-byte records
+                    out[at:at + k, i] = rec[name][m]
+            at += k
         write_ply(ply_path, pts, cols)
         stats = cleanup_stats(n, pts, len(occ), int(ok.sum()), cfg)
         stats["n_blocks"] = self.n_blocks

@@ -9,6 +9,7 @@ changed, and the inliers keep their raw poses bit for bit.
 """
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -59,12 +60,28 @@ def center_threshold(depth: np.ndarray, cfg: RepairConfig) -> float:
     it scales a loose 5 % threshold, and the exact one was 3/4 of the repair stage's time."""
     d = np.asarray(depth).ravel()
     if d.size > MEDIAN_SAMPLES:
-        d = d[(np.arange(MEDIAN_SAMPLES, dtype=np.int64) * d.size) // MEDIAN_SAMPLES]
+        d = d[_sample_index(d.size)]
     with np.errstate(invalid="ignore"):
-        pos = d[np.isfinite(d) & (d > 0)]
+        ok = np.isfinite(d) & (d > 0)
+    pos = d if ok.all() else d[ok]
     if pos.size == 0:
         return float(cfg.fallback_center_m)
     return float(cfg.center_depth_ratio * np.median(pos))
+
+
+@functools.lru_cache(maxsize=16)
+def _sample_index(size: int) -> np.ndarray:
+    """The evenly spaced MEDIAN_SAMPLES indices of ``size`` values (read-only; cached per size)."""
+    idx = (np.arange(MEDIAN_SAMPLES, dtype=np.int64) * size) // MEDIAN_SAMPLES
+    idx.setflags(write=False)
+    return idx
+
+
+def _rows(a: np.ndarray, rows: list[int]) -> np.ndarray:
+    """``a[rows]``; a view (no copy of the maps) when ``rows`` are consecutive, as for a panorama's views."""
+    if rows == list(range(rows[0], rows[0] + len(rows))):
+        return a[rows[0]:rows[0] + len(rows)]
+    return a[rows]
 
 
 def _subset_fit(C: np.ndarray, B: np.ndarray, subset: tuple[int, ...]):
@@ -186,7 +203,8 @@ def _groups(view_ids: Sequence[int]) -> dict[int, dict[int, list[int]]]:
 
 def _decide(pano: int, rows: list[int], pred: BlockPrediction, T_out: np.ndarray,
             cfg: RepairConfig) -> RigDecision:
-    fit = fit_rig(pred.T_block_cam[rows], pred.depth[rows], cfg)
+    depth = _rows(pred.depth, rows)
+    fit = fit_rig(pred.T_block_cam[rows], depth, cfg)
     base = dict(pano_index=pano, eligible=True, accepted=fit.accepted, n_inliers=fit.n_inliers,
                 inliers=fit.inliers, candidate_view=fit.candidate_view,
                 residual_center_m=tuple(map(float, fit.residual_center_m)),
@@ -200,7 +218,7 @@ def _decide(pano: int, rows: list[int], pred: BlockPrediction, T_out: np.ndarray
     if cfg.validate_overlap:
         T_prop = T_raw.copy()
         T_prop[v] = fit.T_candidate
-        check = validate_repair(pred.depth[rows], pred.conf[rows], pred.K[rows], T_raw, T_prop, v, cfg)
+        check = validate_repair(depth, _rows(pred.conf, rows), pred.K[rows], T_raw, T_prop, v, cfg)
         validated = check.accepted
     applied = cfg.action == "repair" and validated is not False
     if applied:

@@ -45,8 +45,8 @@ def _samples(depth: np.ndarray, conf: np.ndarray, K: np.ndarray, Q: np.ndarray, 
     """Valid grid samples of one view: nominal directions (M, 3), camera rays * depth (M, 3), depth (M,)."""
     s = cfg.overlap_stride_px
     rows, cols = np.mgrid[s // 2:depth.shape[0]:s, s // 2:depth.shape[1]:s]
-    d = depth[rows, cols].astype(np.float64).ravel()
-    c = conf[rows, cols].astype(np.float64).ravel()
+    d = depth[s // 2::s, s // 2::s].astype(np.float64).ravel()  # = depth[rows, cols], by strided slicing
+    c = conf[s // 2::s, s // 2::s].astype(np.float64).ravel()
     fin = np.isfinite(c)
     thr = float(np.quantile(c[fin], cfg.overlap_conf_quantile)) if fin.any() else math.inf
     with np.errstate(invalid="ignore"):

@@ -29,6 +29,7 @@ VERSION = 1
 CENTRE = 1.0  # fraction of the uniform direction removed from each part (calibration, see docstring)
 COLOUR_WEIGHT = 1.2  # weight of the colour part relative to the gradient parts
 COARSE_WEIGHT = 0.8  # weight of the coarse gradient grid relative to the fine one
+BATCH = 64  # images per vectorised batch (bounds the transient memory, ~20 MB at 128 px)
 
 
 class ClassicalDescriptor:
@@ -55,58 +56,114 @@ class ClassicalDescriptor:
                                f"{images.shape} {images.dtype}")
         if len(images) == 0:
             return np.zeros((0, self.dim), np.float32)
-        return np.stack([self._one(im) for im in images]).astype(np.float32)
+        return np.concatenate([self._batch(images[i:i + BATCH]) for i in range(0, len(images), BATCH)])
 
-    def _one(self, image: np.ndarray) -> np.ndarray:
+    def _batch(self, images: np.ndarray) -> np.ndarray:
+        """(n, H, W, 3) uint8 -> (n, D) float32. Resize and Sobel run per image (OpenCV), the pixel
+        arithmetic and the histograms on the whole batch; each image's numbers are the ones a per-image
+        pass computes (element-wise operations, and bincount sums in pixel order within each image)."""
         cfg, S = self.cfg, self.cfg.image_size_px
-        im = cv2.resize(image, (S, S), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+        small = np.stack([cv2.resize(im, (S, S), interpolation=cv2.INTER_AREA) for im in images])
+        im = small.astype(np.float32) / 255.0
         gray = im @ np.array([0.299, 0.587, 0.114], np.float32)
-        gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
-        gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
+        gx = np.stack([cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3) for g in gray])
+        gy = np.stack([cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3) for g in gray])
         mag = np.sqrt(gx * gx + gy * gy)
-        ang = np.mod(np.arctan2(gy, gx), np.pi)  # unsigned: robust to which side is brighter
+        ang = _mod_pi(np.arctan2(gy, gx))  # unsigned: robust to which side is brighter
         g, gc = cfg.grid, _coarse(cfg.grid)
-        parts = [_part(orientation_grid(mag, ang, g, cfg.orientation_bins), 1.0),
-                 _part(orientation_grid(mag, ang, gc, cfg.orientation_bins), COARSE_WEIGHT),
-                 _part(colour_grid(im, g, cfg.colour_bins), COLOUR_WEIGHT)]
-        v = np.concatenate(parts)
-        return v / max(float(np.linalg.norm(v)), 1e-12)
+        fine, coarse = orientation_grids(mag, ang, (g, gc), cfg.orientation_bins)
+        colour = colour_grids(im, g, cfg.colour_bins)
+        out = np.empty((len(images), self.dim), np.float32)
+        for i in range(len(images)):
+            v = np.concatenate([_part(fine[i], 1.0), _part(coarse[i], COARSE_WEIGHT),
+                                _part(colour[i], COLOUR_WEIGHT)])
+            out[i] = v / max(float(np.linalg.norm(v)), 1e-12)
+        return out
+
+
+def _mod_pi(x: np.ndarray) -> np.ndarray:
+    """``np.mod(x, np.pi)`` for float32 ``x`` in [-π, π] (arctan2's range), without the slow float modulo:
+    the same values (``-0.0`` may stay ``-0.0`` where np.mod gives ``+0.0``, which no later step can see)."""
+    pi = np.float32(np.pi)
+    return np.where(x < 0, x + pi, np.where(x >= pi, np.float32(0), x))
 
 
 def _coarse(grid: int) -> int:
     return max(1, grid // 2)
 
 
-def orientation_grid(mag: np.ndarray, ang: np.ndarray, grid: int, bins: int) -> np.ndarray:
-    """Magnitude-weighted orientation histograms, linear soft-binning: (grid*grid*bins,) float64.
+def _bin_base(N: int, S: int, grid: int, bins: int) -> np.ndarray:
+    """(N, S, S) int64 ``image * grid²·bins + cell * bins``: the first bin of each pixel's cell in a batched
+    bincount, with cell of pixel (row r, col c) = (r*grid//S, c*grid//S) as ``r_cell * grid + c_cell``."""
+    cells = np.arange(S) * grid // S
+    cell = (cells[:, None] * grid + cells[None, :]).astype(np.int64) * bins
+    return cell[None] + (np.arange(N, dtype=np.int64) * (grid * grid * bins))[:, None, None]
 
-    ``mag``, ``ang`` (S, S); ``ang`` in [0, π). Cell of pixel (row r, col c) = (r*grid//S, c*grid//S).
+
+def _batch_bincount(base: np.ndarray, index: np.ndarray, weights: np.ndarray | None, n: int) -> np.ndarray:
+    """Per-image bincount (N, n) of bins ``base + index`` (:func:`_bin_base`): one bincount for the batch,
+    each bin still summing its own image's values in pixel order (so equal to per-image bincounts)."""
+    N = len(base)
+    return np.bincount((base + index).reshape(-1), None if weights is None else weights.reshape(-1),
+                       N * n).reshape(N, n)
+
+
+def _soft_bins(lo: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]:
+    """``mod(lo, bins)``, ``mod(lo + 1, bins)`` as int64 for integer-valued float ``lo``; without integer
+    division when ``lo`` lies in [-1, bins - 1] (always, for angles in [0, π])."""
+    lo_i = lo.astype(np.int64)
+    if lo_i.size and (lo_i.min() < -1 or lo_i.max() > bins - 1):
+        return lo_i % bins, (lo_i + 1) % bins
+    b0 = lo_i + bins * (lo_i < 0)
+    b1 = lo_i + 1
+    b1 -= bins * (b1 == bins)
+    return b0, b1
+
+
+def orientation_grids(mag: np.ndarray, ang: np.ndarray, grids: tuple[int, ...], bins: int) -> list[np.ndarray]:
+    """Magnitude-weighted orientation histograms, linear soft-binning, for each grid size in ``grids``:
+    (N, grid*grid*bins) float64 each.
+
+    ``mag``, ``ang`` (N, S, S); ``ang`` in [0, π). Cell of pixel (row r, col c) = (r*grid//S, c*grid//S).
+    The soft-binning is computed once for all grid sizes.
     """
-    S = mag.shape[0]
+    N, S = mag.shape[:2]
     pos = ang / np.pi * bins - 0.5
     lo = np.floor(pos)
     frac = pos - lo
-    b0 = np.mod(lo, bins).astype(np.int64)
-    b1 = np.mod(lo + 1, bins).astype(np.int64)
-    cells = (np.arange(S) * grid // S)
-    cell = (cells[:, None] * grid + cells[None, :]).astype(np.int64)
+    b0, b1 = _soft_bins(lo, bins)
+    w0, w1 = mag * (1 - frac), mag * frac
+    out = []
+    for grid in grids:
+        base = _bin_base(N, S, grid, bins)
+        n = grid * grid * bins
+        h = _batch_bincount(base, b0, w0, n)
+        h += _batch_bincount(base, b1, w1, n)
+        out.append(h)
+    return out
+
+
+def orientation_grid(mag: np.ndarray, ang: np.ndarray, grid: int, bins: int) -> np.ndarray:
+    """One image's (S, S) ``mag``, ``ang``: (grid*grid*bins,) float64 (see :func:`orientation_grids`)."""
+    return orientation_grids(mag[None], ang[None], (grid,), bins)[0][0]
+
+
+def colour_grids(im: np.ndarray, grid: int, bins: int) -> np.ndarray:
+    """Per-cell histograms of three colour channels (normalised r, g, and brightness) of (N, S, S, 3)
+    float images: (N, grid²·3·bins) float64."""
+    N, S = im.shape[:2]
+    total = (im[..., 0] + im[..., 1]) + im[..., 2] + 1e-3  # = im.sum(axis=-1) + 1e-3 (same order)
+    chans = [np.clip(im[..., 0] / total * 1.5, 0, 0.999), np.clip(im[..., 1] / total * 1.5, 0, 0.999),
+             total / 3.0]  # chromaticity (r, g) lives mostly in [0, 2/3]
+    base = _bin_base(N, S, grid, bins)
     n = grid * grid * bins
-    h = np.bincount((cell * bins + b0).ravel(), (mag * (1 - frac)).ravel(), n)
-    h += np.bincount((cell * bins + b1).ravel(), (mag * frac).ravel(), n)
-    return h
+    out = [_batch_bincount(base, np.clip((c * bins).astype(np.int64), 0, bins - 1), None, n) for c in chans]
+    return np.concatenate(out, axis=1).astype(np.float64)
 
 
 def colour_grid(im: np.ndarray, grid: int, bins: int) -> np.ndarray:
-    """Per-cell histograms of three colour channels (normalised r, g, and brightness): (grid²·3·bins,)."""
-    S = im.shape[0]
-    total = im.sum(axis=-1) + 1e-3
-    chans = np.stack([im[..., 0] / total, im[..., 1] / total, total / 3.0], axis=-1)
-    chans[..., :2] = np.clip(chans[..., :2] * 1.5, 0, 0.999)  # chromaticity lives mostly in [0, 2/3]
-    idx = np.clip((chans * bins).astype(np.int64), 0, bins - 1)
-    cells = np.arange(S) * grid // S
-    cell = (cells[:, None] * grid + cells[None, :]).astype(np.int64)
-    out = [np.bincount((cell * bins + idx[..., c]).ravel(), minlength=grid * grid * bins) for c in range(3)]
-    return np.concatenate(out).astype(np.float64)
+    """One (S, S, 3) image: (grid²·3·bins,) (see :func:`colour_grids`)."""
+    return colour_grids(im[None], grid, bins)[0]
 
 
 def _part(h: np.ndarray, weight: float) -> np.ndarray:

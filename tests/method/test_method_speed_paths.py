@@ -1,0 +1,122 @@
+"""The fast code paths of the back end give exactly the results of the plain formulations they replace."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rigor.align import _residuals, weighted_sim3
+from rigor.backends.classical import _mod_pi, colour_grid, colour_grids, orientation_grid, orientation_grids
+from rigor.cleanup import _OFFSETS, dense_table, nth_true, occupied_voxels, voxel_grid, voxel_keys
+from rigor.config.stages import FusionConfig
+from rigor.fusion import block_rng, fusion_threshold, owner_points
+from rigor.geometry.sim3 import Sim3
+
+
+@pytest.mark.parametrize("shape,density", [((7,), 0.5), ((3, 5, 11), 0.05), ((4, 33, 50), 0.97)])
+def test_nth_true_equals_flatnonzero(shape, density):
+    rng = np.random.default_rng(0)
+    mask = rng.random(shape) < density
+    n = int(mask.sum())
+    ranks = np.sort(rng.integers(0, n, size=min(n, 300)))
+    assert np.array_equal(nth_true(mask, ranks), np.flatnonzero(mask)[ranks])
+    assert np.array_equal(nth_true(mask, np.arange(n)), np.flatnonzero(mask))
+    assert nth_true(mask, np.zeros(0, np.int64)).shape == (0,)
+
+
+def test_dense_and_sparse_neighbour_counts_match_brute_force():
+    rng = np.random.default_rng(1)
+    pts = np.concatenate([rng.normal(size=(3000, 3)) * 0.2, rng.uniform(-1, 1, size=(300, 3))]).astype(np.float32)
+    cfg = FusionConfig(cleanup_voxel_m=0.05, cleanup_min_points=2, cleanup_min_neighbors=4)
+    origin, dims = voxel_grid(pts.min(axis=0), pts.max(axis=0), cfg.cleanup_voxel_m)
+    keys = np.sort(voxel_keys(pts, cfg.cleanup_voxel_m, origin, dims))
+    table = dense_table(dims, len(keys))
+    assert table is not None
+    occ_d, ok_d = occupied_voxels(keys, dims, cfg, table)
+    occ_s, ok_s = occupied_voxels(keys, dims, cfg, None)
+    assert np.array_equal(occ_d, occ_s) and np.array_equal(ok_d, ok_s)
+    strides = np.array([dims[1] * dims[2], dims[2], 1])
+    occupied = set(occ_s.tolist())
+    counts = {k: int((keys == k).sum()) for k in occupied}
+    brute = [counts[k] >= 2 and sum(int(k + o) in occupied for o in _OFFSETS @ strides) >= 4 for k in occ_s]
+    assert np.array_equal(ok_s, np.array(brute)) and 0 < ok_s.sum() < len(ok_s)
+
+
+def _owner_points_reference(depth, conf, K, T, images, lo, hi, G, index, cfg):
+    """The per-point einsum formulation owner_points replaced (kept here as the oracle)."""
+    thr = fusion_threshold(conf, cfg)
+    c, d = conf[lo:hi], depth[lo:hi]
+    eligible = (c >= thr) & (c > cfg.min_conf) & np.isfinite(d) & (d > 0)
+    flat = np.flatnonzero(eligible)
+    pick = np.sort(block_rng(cfg, index).choice(len(flat), size=int(round(cfg.sample_ratio * len(flat))),
+                                                replace=False))
+    v, r, col = np.unravel_index(flat[pick], eligible.shape)
+    v = v + lo
+    Kinv = np.linalg.inv(np.asarray(K, dtype=np.float64))[v]
+    pix = np.stack([col, r, np.ones_like(col)], axis=1).astype(np.float64)
+    X_cam = np.einsum("mij,mj->mi", Kinv, pix) * depth[v, r, col].astype(np.float64)[:, None]
+    X = np.einsum("mij,mj->mi", T[v][:, :3, :3], X_cam) + T[v][:, :3, 3]
+    return G.apply(X).astype(np.float32), images[v, r, col]
+
+
+def test_owner_points_bit_identical_to_einsum_formulation():
+    rng = np.random.default_rng(2)
+    N, h, w = 6, 20, 30
+    depth = rng.uniform(0.5, 5, (N, h, w)).astype(np.float32)
+    depth[0, :3] = np.nan
+    depth[1, 4:6] = -1
+    conf = rng.uniform(0, 3, (N, h, w)).astype(np.float32)
+    K = np.tile(np.array([[25.0, 0, 14.5], [0, 24.0, 9.5], [0, 0, 1]]), (N, 1, 1)) + rng.normal(0, 0.1, (N, 3, 3))
+    K[:, 2] = [0, 0, 1]
+    R = np.linalg.qr(rng.normal(size=(N, 3, 3)))[0]
+    T = np.tile(np.eye(4), (N, 1, 1))
+    T[:, :3, :3], T[:, :3, 3] = R, rng.normal(size=(N, 3))
+    images = rng.integers(0, 255, (N, h, w, 3), dtype=np.uint8)
+    G = Sim3(1.3, np.linalg.qr(rng.normal(size=(3, 3)))[0], rng.normal(size=3))
+    for cfg in (FusionConfig(sample_ratio=0.3), FusionConfig(sample_ratio=0.3, conf_threshold_coef=0.0)):
+        pts, cols = owner_points(depth, conf, K, T, images, range(1, 5), G, 7, cfg)
+        ref_pts, ref_cols = _owner_points_reference(depth, conf, K, T, images, 1, 5, G, 7, cfg)
+        assert len(pts) > 50 and np.array_equal(pts, ref_pts) and np.array_equal(cols, ref_cols)
+
+
+def test_weighted_sim3_and_residuals_bit_identical_to_row_formulation():
+    rng = np.random.default_rng(3)
+    src = rng.normal(size=(500, 3))
+    dst = 1.7 * src @ np.linalg.qr(rng.normal(size=(3, 3)))[0].T + 0.01 * rng.normal(size=(500, 3)) + 2.0
+    w = rng.random(500)
+    wn = w / w.sum()
+    mu_s, mu_d = wn @ src, wn @ dst
+    xs, xd = src - mu_s, dst - mu_d
+    s = np.sqrt((wn @ np.einsum("ij,ij->i", xd, xd)) / (wn @ np.einsum("ij,ij->i", xs, xs)))
+    U, _, Vt = np.linalg.svd((xs * wn[:, None]).T @ xd)
+    R = Vt.T @ np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
+    S = weighted_sim3(src, dst, w)
+    assert S.s == s and np.array_equal(S.R, R) and np.array_equal(S.t, mu_d - s * R @ mu_s)
+    diff = dst - src @ np.ascontiguousarray((S.s * S.R).T) - S.t
+    ref = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    assert np.array_equal(_residuals(S, np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T)), ref)
+
+
+def test_batched_descriptor_histograms_equal_per_image_ones():
+    rng = np.random.default_rng(4)
+    gx, gy = rng.normal(size=(2, 3, 24, 24)).astype(np.float32)
+    gy[:, :4] = 0.0
+    gx[:, :2] = -1.0
+    raw = np.arctan2(gy, gx)
+    ang = _mod_pi(raw)
+    assert np.array_equal(ang, np.mod(raw, np.pi)) and ang.dtype == np.float32
+    mag = np.sqrt(gx * gx + gy * gy)
+    fine, coarse = orientation_grids(mag, ang, (4, 2), 8)
+    im = rng.random((3, 24, 24, 3)).astype(np.float32)
+    col = colour_grids(im, 3, 4)
+    for i in range(3):
+        assert np.array_equal(fine[i], orientation_grid(mag[i], ang[i], 4, 8))
+        assert np.array_equal(coarse[i], orientation_grid(mag[i], ang[i], 2, 8))
+        assert np.array_equal(col[i], colour_grid(im[i], 3, 4))
+    single = orientation_grid(mag[0], ang[0], 4, 8)  # the per-image oracle (loop of the old code)
+    pos = ang[0] / np.pi * 8 - 0.5
+    lo = np.floor(pos)
+    cells = np.arange(24) * 4 // 24
+    cell = (cells[:, None] * 4 + cells[None, :]).astype(np.int64)
+    ref = np.bincount((cell * 8 + np.mod(lo, 8).astype(np.int64)).ravel(), (mag[0] * (1 - (pos - lo))).ravel(), 128)
+    ref += np.bincount((cell * 8 + np.mod(lo + 1, 8).astype(np.int64)).ravel(), (mag[0] * (pos - lo)).ravel(), 128)
+    assert np.array_equal(single, ref)
