@@ -58,6 +58,9 @@ class SimulatorConfig(Section):
     nonmetric_scale_min: float = Field(0.25, gt=0, description="metric=false: lowest log-uniform block scale")
     nonmetric_scale_max: float = Field(4.0, gt=0, description="metric=false: highest log-uniform block scale")
     miss_depth_m: float = Field(50.0, gt=0, description="depth given to pixels without a surface (conf 0), m")
+    depth_view_share: float = Field(
+        0.9, ge=0, le=1, description="share of the variance of every per-view depth error (smooth field, "
+        "white noise, view scale) fixed by the view itself, the same in every prediction that holds it")
 
     # --- drift inside a prediction (accumulates along its path, so chained blocks drift) -------------
     drift_scale_sigma_per_m: float = Field(

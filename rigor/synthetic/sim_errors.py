@@ -153,15 +153,30 @@ def smooth_field(rng: np.random.Generator, h: int, w: int, cell_px: int) -> np.n
     return field / _BILINEAR_STD
 
 
-def depth_log_error(depth_m: np.ndarray, cfg: SimulatorConfig, rng: np.random.Generator) -> np.ndarray:
-    """Log multiplicative depth error (h, w): smooth + white parts, stds grown by (1 + growth x depth)."""
+def mixed_normal(view_rng: np.random.Generator, pred_rng: np.random.Generator, share: float,
+                 draw) -> np.ndarray:
+    """``sqrt(share) x draw(view_rng) + sqrt(1 - share) x draw(pred_rng)``: unit variance kept, a ``share``
+    of it fixed by the view's own stream (the same in every prediction), the rest drawn per prediction."""
+    a, b = np.sqrt(share), np.sqrt(1.0 - share)
+    return a * draw(view_rng) + b * draw(pred_rng)
+
+
+def depth_log_error(depth_m: np.ndarray, cfg: SimulatorConfig, rng: np.random.Generator,
+                    view_rng: np.random.Generator) -> np.ndarray:
+    """Log multiplicative depth error (h, w): smooth + white parts, stds grown by (1 + growth x depth).
+
+    Each part mixes the view's own stream ``view_rng`` (share ``cfg.depth_view_share`` of the variance,
+    identical whenever the view is predicted) with the prediction's ``rng``: two predictions of one view
+    disagree by ``sqrt(2 (1 - share))`` x the std, as DA3's depth of one image barely changes with context."""
     h, w = depth_m.shape
     grow = 1.0 + cfg.depth_noise_growth_per_m * np.nan_to_num(depth_m, nan=0.0)
     err = np.zeros((h, w))
+    share = cfg.depth_view_share
     if cfg.depth_noise_sigma_log > 0:
-        err += cfg.depth_noise_sigma_log * smooth_field(rng, h, w, cfg.depth_noise_cell_px)
+        err += cfg.depth_noise_sigma_log * mixed_normal(
+            view_rng, rng, share, lambda g: smooth_field(g, h, w, cfg.depth_noise_cell_px))
     if cfg.depth_pixel_noise_sigma_log > 0:
-        err += cfg.depth_pixel_noise_sigma_log * rng.normal(size=(h, w))
+        err += cfg.depth_pixel_noise_sigma_log * mixed_normal(view_rng, rng, share, lambda g: g.normal(size=(h, w)))
     return err * grow
 
 

@@ -82,7 +82,7 @@ class SimulatedPredictor:
         T = invert_pose(T[0]) @ T  # re-anchor: the block frame is the first view's predicted frame
         scale = self._block_scale(rng)
         T[:, :3, 3] *= scale
-        depth_p, conf, K = self._maps(depth * scale, scale, broken, rng)
+        depth_p, conf, K = self._maps(depth * scale, scale, broken, ids, rng)
         images = np.stack([cv2.resize(v.image, (w, h), interpolation=cv2.INTER_AREA) for v in views])
         info = {"simulated": True, "block_scale": scale, "runs": [[ids[r.start], ids[r.stop - 1]] for r in runs],
                 "broken_views": [ids[i] for i in np.flatnonzero(broken)], "joint": joint_info}
@@ -132,14 +132,17 @@ class SimulatedPredictor:
         lo, hi = np.log(cfg.nonmetric_scale_min), np.log(cfg.nonmetric_scale_max)
         return float(np.exp(rng.uniform(lo, hi)))
 
-    def _maps(self, depth, scale, broken, rng):
-        """Noisy depth, confidence and predicted K per view. depth (N, h, w) float64 already scaled."""
+    def _maps(self, depth, scale, broken, ids, rng):
+        """Noisy depth, confidence and predicted K per view. depth (N, h, w) float64 already scaled; ``ids`` the
+        global view ids (their own streams fix most of each view's depth error)."""
         cfg = self.cfg
         focal_block = rng.normal(0.0, cfg.focal_block_sigma_log)
         out_d, out_c, out_k = [], [], []
         for i, d in enumerate(depth):
-            err = E.depth_log_error(d / scale, cfg, rng)
-            view_s = np.exp(rng.normal(0.0, cfg.view_depth_scale_sigma_log))
+            view_rng = E.stream(cfg.seed, "view-depth", (ids[i],))
+            err = E.depth_log_error(d / scale, cfg, rng, view_rng)
+            view_s = np.exp(cfg.view_depth_scale_sigma_log * float(
+                E.mixed_normal(view_rng, rng, cfg.depth_view_share, lambda g: g.normal())))
             miss = ~np.isfinite(d)
             pred = np.where(miss, cfg.miss_depth_m * scale, d * np.exp(err) * view_s)
             conf = E.confidence(np.where(miss, np.nan, d / scale), err, cfg)

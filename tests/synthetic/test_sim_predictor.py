@@ -122,6 +122,24 @@ def test_deterministic_and_keyed_by_view_ids():
     np.testing.assert_array_equal(predictor().predict(views(range(20, 28), img)).depth, a.depth)
 
 
+def _shared_view_disagreement(**kw) -> float:
+    """Std of the log-depth difference of the 16 views two overlapping blocks share, per-view medians removed
+    (block scale, drift and view scale are per-view constants)."""
+    a = predictor(**kw).predict(views(range(20, 28)))
+    b = predictor(**kw).predict(views(range(24, 32)))
+    e = np.log(a.depth[16:].astype(np.float64) / b.depth[:16])
+    return float(np.std(e - np.median(e, axis=(1, 2), keepdims=True)))
+
+
+def test_depth_error_is_mostly_the_views_own():
+    independent = _shared_view_disagreement(depth_view_share=0.0)
+    default = _shared_view_disagreement()  # 0.9: disagreement sqrt(2 x 0.1) / sqrt(2) ~ 0.32 of independent
+    assert SimulatorConfig().depth_view_share == 0.9
+    assert 0.2 < default / independent < 0.45, (default, independent)
+    # share 1: only per-view constants differ (and the depth-growth factor, through the blocks' drift)
+    assert _shared_view_disagreement(depth_view_share=1.0) < 0.01 * independent
+
+
 @pytest.mark.slow
 def test_rig_break_rates_match_the_paper():
     """~57 % fully rig-consistent, ~78 % with >= 3 consistent views (0.1 m / 5° test), many panoramas."""
