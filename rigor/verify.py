@@ -2,13 +2,18 @@
 block, form the loop measurement, gate it.
 
 A joint prediction covers the views of window a then window b in one frame J. ``H_a = S_a_J`` maps J into
-block a's (unaligned, unrepaired) frame, ``H_b = S_b_J`` likewise; the loop edge ``Z = H_b H_a^-1 = S_b_a``
-maps block a's frame into block b's. Sides are rig-repaired first (their acceptance ratio enters the gate);
-the cross-side check compares the two sides' points in J, with no registration.
+block a's (unaligned) frame, ``H_b = S_b_J`` likewise; the loop edge ``Z = H_b H_a^-1 = S_b_a`` maps block
+a's frame into block b's. Sides are rig-repaired first (their acceptance ratio enters the gate). By default
+the targets carry their own validated repairs and views the rig fit marks inconsistent but cannot repair are
+left out of the attachment (``verify.attach_target``, ``verify.attach_consistent_only``; the reference
+attaches every view to the unrepaired blocks). The cross-side check compares the two sides' points in J
+(every view), with no registration.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 
@@ -20,9 +25,11 @@ from rigor.cross_side import cross_side_check, even_indices
 from rigor.gate import gate_loop
 from rigor.geometry.camera import backproject_depth
 from rigor.geometry.sim3 import Sim3
+from rigor.geometry.views import N_VIEWS
 from rigor.loops import LoopJob
 from rigor.pipeline.arrays import slice_prediction
-from rigor.rig import repair_block
+from rigor.rig import RepairResult, repair_block
+
 
 @dataclass(frozen=True)
 class LoopVerification:
@@ -41,17 +48,26 @@ class LoopVerification:
     cross_side: dict = field(default_factory=dict)
 
     def to_json(self) -> dict:
+        """Plain JSON: a failed attachment's infinite error and NaN scale become null."""
         return {"block_a": self.block_a, "block_b": self.block_b, "accepted": self.accepted,
                 "reasons": list(self.reasons), "Z": None if self.Z is None else self.Z.to_json(),
-                "err_a_m": self.err_a_m, "err_b_m": self.err_b_m, "scale": self.scale,
-                "rig_acceptance_a": self.rig_acceptance_a, "rig_acceptance_b": self.rig_acceptance_b,
-                "cross_side": self.cross_side}
+                "err_a_m": _finite_or_none(self.err_a_m), "err_b_m": _finite_or_none(self.err_b_m),
+                "scale": _finite_or_none(self.scale), "rig_acceptance_a": _finite_or_none(self.rig_acceptance_a),
+                "rig_acceptance_b": _finite_or_none(self.rig_acceptance_b), "cross_side": self.cross_side}
 
     @staticmethod
     def from_json(d: dict) -> "LoopVerification":
+        def num(x, missing: float) -> float:
+            return missing if x is None else float(x)
         return LoopVerification(d["block_a"], d["block_b"], d["accepted"], tuple(d["reasons"]),
-                                None if d["Z"] is None else Sim3.from_json(d["Z"]), d["err_a_m"], d["err_b_m"],
-                                d["scale"], d["rig_acceptance_a"], d["rig_acceptance_b"], d["cross_side"])
+                                None if d["Z"] is None else Sim3.from_json(d["Z"]), num(d["err_a_m"], math.inf),
+                                num(d["err_b_m"], math.inf), num(d["scale"], math.nan),
+                                num(d["rig_acceptance_a"], math.nan), num(d["rig_acceptance_b"], math.nan),
+                                d["cross_side"])
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 def world_points(pred: BlockPrediction, T: np.ndarray) -> np.ndarray:
@@ -78,19 +94,57 @@ def preselected_points(pred: BlockPrediction, T: np.ndarray, limit: int) -> tupl
     return out, pred.conf.reshape(-1)[idx]
 
 
-def attach(side: BlockPrediction, side_T, side_range: tuple[int, int], block_pred: BlockPrediction, block: Block,
+def consistent_views(rep: RepairResult, view_ids: Sequence[int], repaired: bool) -> np.ndarray:
+    """(N,) bool: False for views the rig fit marks inconsistent and the used poses leave broken.
+
+    All four views of an eligible panorama whose fit abstained; the candidate view of a three-view fit
+    unless its repair was applied and the repaired poses are used (``repaired``). Views of ineligible
+    (partial) panoramas count as consistent: nothing is known about them."""
+    ids = np.asarray(view_ids, dtype=np.int64)
+    ok = np.ones(len(ids), dtype=bool)
+    for d in rep.decisions:
+        if not d.eligible:
+            continue
+        rows = ids // N_VIEWS == d.pano_index
+        if not d.accepted:
+            ok[rows] = False
+        elif d.candidate_view is not None and not (repaired and d.applied):
+            ok[rows & (ids % N_VIEWS == d.candidate_view)] = False
+    return ok
+
+
+def attachment_input(pred: BlockPrediction, view_ids: Sequence[int], rep: RepairResult, use_repair: bool,
+                     cfg: RigorConfig) -> BlockPrediction:
+    """The prediction an attachment uses: repaired poses when ``use_repair``, and with
+    ``verify.attach_consistent_only`` the confidence of inconsistent views set to NaN (so the aligner's
+    correspondence mask and confidence medians skip them)."""
+    T = rep.T_block_cam if use_repair else pred.T_block_cam
+    conf = pred.conf
+    if cfg.verify.attach_consistent_only:
+        ok = consistent_views(rep, view_ids, use_repair)
+        if not ok.all():
+            conf = np.where(ok[:, None, None], pred.conf, np.float32(np.nan)).astype(pred.conf.dtype)
+    return BlockPrediction(pred.depth, conf, pred.K, T, pred.images, pred.info)
+
+
+def attach(side: BlockPrediction, side_range: tuple[int, int], block_pred: BlockPrediction, block: Block,
            cfg: RigorConfig):
     """Fit ``S_block_J`` from the side's points (frame J) to the block's points of the same global views,
     with the sequential aligner's correspondences and estimator (one owner: rigor.align)."""
     side_block = Block(-1, side_range[0], side_range[1], side_range[0], side_range[1])
     try:
-        src, dst, w = block_correspondences(block_pred, block, slice_prediction(side, slice(None), side_T),
-                                            side_block, cfg.align)
+        src, dst, w = block_correspondences(block_pred, block, side, side_block, cfg.align)
         if len(src) < cfg.align.min_points:
             return None
         return irls_sim3(src, dst, w, cfg.align)
     except AlignmentError:
         return None
+
+
+def block_target(pred: BlockPrediction, block: Block, cfg: RigorConfig) -> BlockPrediction:
+    """A block's prediction as an attachment target (``verify.attach_target``; repair as the run's)."""
+    rep = repair_block(pred, list(block.view_ids), cfg.repair)
+    return attachment_input(pred, list(block.view_ids), rep, cfg.verify.attach_target == "repaired", cfg)
 
 
 def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, pred_b: BlockPrediction,
@@ -99,16 +153,15 @@ def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, p
     ids_a = list(range(*job.range_a))
     ids_b = list(range(*job.range_b))
     na = len(ids_a)
-    sides, Ts, accs = [], [], []
+    raw, sides, accs = [], [], []
     for sl, ids in ((slice(0, na), ids_a), (slice(na, na + len(ids_b)), ids_b)):
         side = slice_prediction(joint, sl)
         rep = repair_block(side, ids, cfg.repair)
-        T = rep.T_block_cam if cfg.repair.repair_loop_predictions else side.T_block_cam
-        sides.append(side)
-        Ts.append(T)
+        raw.append(side)
+        sides.append(attachment_input(side, ids, rep, cfg.repair.repair_loop_predictions, cfg))
         accs.append(float(rep.acceptance_ratio))
-    fit_a = attach(sides[0], Ts[0], job.range_a, pred_a, job.block_a, cfg)
-    fit_b = attach(sides[1], Ts[1], job.range_b, pred_b, job.block_b, cfg)
+    fit_a = attach(sides[0], job.range_a, block_target(pred_a, job.block_a, cfg), job.block_a, cfg)
+    fit_b = attach(sides[1], job.range_b, block_target(pred_b, job.block_b, cfg), job.block_b, cfg)
     err_a = float(fit_a.mean_error_m) if fit_a is not None else float("inf")
     err_b = float(fit_b.mean_error_m) if fit_b is not None else float("inf")
     Z = fit_b.S @ fit_a.S.inverse() if fit_a is not None and fit_b is not None else None
@@ -116,8 +169,8 @@ def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, p
     cross = None
     if cfg.verify.cross_side.enabled:
         limit = cfg.verify.cross_side.max_points * cfg.verify.cross_side.preselect_factor
-        pa, ca = preselected_points(sides[0], Ts[0], limit)
-        pb, cb = preselected_points(sides[1], Ts[1], limit)
+        pa, ca = preselected_points(raw[0], sides[0].T_block_cam, limit)  # every view, as the reference
+        pb, cb = preselected_points(raw[1], sides[1].T_block_cam, limit)
         cross = cross_side_check(pa, ca, pb, cb, cfg.verify.cross_side)  # its preselection is now the identity
     ok, reasons = gate_loop(err_a, err_b, scale, accs[0], accs[1], cross, cfg.verify)
     if Z is None:

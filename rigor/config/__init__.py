@@ -46,8 +46,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # DA3-Legacy: single-view retrieval, every candidate accepted, no repair.
     "legacy": {"retrieval": {"mode": "single_view"}, "verify": {"enabled": False},
                "repair": {"action": "detect", "repair_loop_predictions": False}},
-    # RIGOR without rig repair: differs from paper only in the repair action.
-    "no-repair": {"repair": {"action": "detect"}},
+    # RIGOR without rig repair (paper Table 3): accepted rig corrections update neither the blocks nor the
+    # joint loop predictions; everything else as paper.
+    "no-repair": {"repair": {"action": "detect", "repair_loop_predictions": False}},
 }
 
 

@@ -88,6 +88,11 @@ class VerifyConfig(Section):
     min_rig_acceptance: float = Field(0.8, ge=0, le=1, description="accepted rig groups / eligible, per side")
     cross_side: CrossSideConfig = Field(default_factory=CrossSideConfig, description="dense cross-side check")
     loops_per_block_pair: int = Field(1, ge=1, description="candidates verified per block pair (best scores)")
+    attach_target: Literal["repaired", "unrepaired"] = Field(
+        "repaired", description="attach each side to its block's rig-repaired poses (unrepaired = reference)")
+    attach_consistent_only: bool = Field(
+        True, description="leave views the rig fit marks inconsistent and cannot repair out of the attachment "
+        "(false = reference: every view)")
 
 
 class GraphConfig(Section):

@@ -24,7 +24,7 @@ log = logging.getLogger(__name__)
 
 PANOS_PER_CHUNK = 4
 VERSIONS = {"render": "1", "predict": "1", "align": "1", "repair": "1", "describe": "1", "retrieve": "1",
-            "joint": "1", "verify": "1", "graph": "1", "fuse": "1"}
+            "joint": "1", "verify": "2", "graph": "1", "fuse": "1"}
 
 
 def cfg_json(section) -> dict:
