@@ -1,19 +1,21 @@
 """The method's quality claims on the repeated-bay loop world, end to end with the default simulator.
 
-One 120-panorama loop capture (256x128 panoramas, seed 0) is reconstructed with the `sequential`,
-`no-repair` and `paper` presets (and `paper` fed by single-view retrieval) at small sizes (views 128x96, predictions 84x56) sharing one store. The
-claims (paper §4, Tables 2-3): the full method beats DA3-Sequential on ATE, rig repair lowers the Chamfer
-distance, cyclic retrieval ranks revisits better than single-view retrieval (pair AP, GT positives <= 1.5 m,
-negatives >= 3 m, gap >= 80), and loop verification accepts a true loop and no false one (false = the GT
-surfaces of its two windows do not overlap). At 84x56 predictions the repair's overlap check samples every
-pixel (`repair.overlap_stride_px=1`) so that it finds its 100 mutual matches, as stride 4 does at 336x224,
-and fusion keeps half the owner points (`fusion.sample_ratio=0.5`): at 5 % the cloud of 84x56 maps is so
-sparse that completeness dominates the Chamfer distance and the occupancy cleanup drops misplaced views anyway.
+One 240-panorama loop capture (256x128 panoramas, seed 0, ~92 m of walk) is reconstructed with the
+`sequential`, `no-repair` and `paper` presets (and `paper` fed by single-view retrieval) at small sizes (views
+128x96, predictions 84x56) sharing one store. The claims (paper §4, Tables 2-3): the full method beats
+DA3-Sequential on ATE, rig repair lowers the Chamfer distance, cyclic retrieval ranks revisits better than
+single-view retrieval (pair AP, GT positives <= 1.5 m, negatives >= 3 m, gap >= 80), and loop verification
+accepts a true loop and no false one (false = the GT surfaces of its two windows do not overlap). At 84x56
+predictions the repair's overlap check samples every pixel (`repair.overlap_stride_px=1`) so that it finds its
+100 mutual matches, as stride 4 does at 336x224, and fusion keeps half the owner points
+(`fusion.sample_ratio=0.5`): at 5 % the cloud of 84x56 maps is so sparse that completeness dominates the
+Chamfer distance and the occupancy cleanup drops misplaced views anyway.
 
-On this 46 m loop the SE(3) ATE of both runs is dominated by the gauge block's own scale error (block 0's
-prediction is ~4 % off; the loop-closed graph spreads block 0's scale to the whole walk, which no loop can
-fix), so the paper's SE(3) margin here is small; the Sim(3) ATE, which factors the global scale out, shows
-the loop closure removing most of the drift.
+Why 240 panoramas: on the 120-panorama loop (46 m) the SE(3) ATE of a loop-closed run is dominated by the
+gauge block's own scale error (the graph spreads block 0's metric error, ~4.6 % with simulator seed 0, to the
+whole walk; no loop can fix it), so paper vs sequential is a coin flip per simulator seed (seeds 0-3: sequential
+0.228 / 0.188 / 0.573 / 0.293 m, paper 0.252 / 0.106 / 0.302 / 0.292 m). Twice the walk puts the drift, which
+the loops remove, above the gauge error, the regime of the paper's sequences (sequential 1.23 m, paper 0.35 m).
 """
 from __future__ import annotations
 
@@ -32,7 +34,7 @@ from rigor.eval.retrieval_ap import retrieval_ap
 from rigor.synthetic import sim_joint as J
 from rigor.synthetic.sim_gt import CaptureGroundTruth
 
-pytestmark = pytest.mark.slow  # ~9 min on 2 busy shared cores (4 min CPU): one synthesis, four small runs
+pytestmark = pytest.mark.slow  # ~7 min on 2 cores: one synthesis, four small runs
 
 SMALL = {"render.width_px": 128, "render.height_px": 96, "predictor.simulated.process_width_px": 84,
          "predictor.simulated.process_height_px": 56, "repair.overlap_stride_px": 1, "fusion.sample_ratio": 0.5,
@@ -51,8 +53,8 @@ def ablation(tmp_path_factory):
     from rigor.synthetic.capture_writer import synthesize_capture
 
     root = tmp_path_factory.mktemp("quality")
-    cap = root / "loop120"
-    synthesize_capture(cap, world="loop", n_panoramas=120, size=(256, 128), seed=0)
+    cap = root / "loop240"
+    synthesize_capture(cap, world="loop", n_panoramas=240, size=(256, 128), seed=0)
     store = str(root / "artifacts")
     out = {"capture": cap, "store": store}
     for name, (preset, extra) in RUNS.items():
