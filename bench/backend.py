@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import cProfile
 import datetime
+import hashlib
+import json
 import os
 import platform
 import pstats
@@ -74,7 +76,8 @@ def prepare(work: Path, n_panoramas: int, cfg):
                             for g in ids])
 
     blocks = make_blocks(4 * capture.n_panoramas, cfg.blocks.size_views, cfg.blocks.overlap_views)
-    cache = work / f"predictions-{n_panoramas}-{W}x{H}"
+    sim_key = hashlib.sha256(json.dumps(cfg.predictor.simulated.model_dump(mode="json"), sort_keys=True).encode())
+    cache = work / f"predictions-{n_panoramas}-{W}x{H}-{sim_key.hexdigest()[:10]}"  # new simulator -> new cache
     cache.mkdir(exist_ok=True)
     preds = []
     for b in blocks:
