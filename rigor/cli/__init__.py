@@ -24,6 +24,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+RUN_LOGGERS = ("prefect.task_runs", "prefect.flow_runs")
+
+
+def quiet_run_records(record: logging.LogRecord) -> bool:
+    """Terminal filter: drop Prefect's per-task/flow-run INFO lines ("Finished in state Completed()", one
+    per stage unit); the progress bars say the same. Prefect's own API handler still records them for the
+    UI, and ``--verbose`` shows them."""
+    return record.levelno >= logging.WARNING or not record.name.startswith(RUN_LOGGERS)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -31,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     for noisy in ("httpx", "httpcore"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
+    if not args.verbose:
+        for handler in logging.getLogger().handlers:
+            handler.addFilter(quiet_run_records)
     try:
         return int(args.func(args) or 0)
     except RigorError as exc:
