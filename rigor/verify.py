@@ -17,7 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
-from rigor.align import AlignmentError, block_correspondences, irls_sim3
+from rigor.align import block_correspondences
+from rigor.sim3_fit import AlignmentError, irls_sim3
 from rigor.backends.protocols import BlockPrediction
 from rigor.blocks import Block
 from rigor.config import RigorConfig

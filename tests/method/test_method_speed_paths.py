@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigor.align import _residuals, weighted_sim3
+from rigor.sim3_fit import _residuals, weighted_sim3
 from rigor.backends.classical import _mod_pi, colour_grid, colour_grids, orientation_grid, orientation_grids
 from rigor.cleanup import _OFFSETS, dense_table, nth_true, occupied_voxels, voxel_grid, voxel_keys
 from rigor.config.stages import FusionConfig
