@@ -7,6 +7,8 @@ from pathlib import Path
 from rigor.cli.options import add_config_args, config_from_args
 from rigor.cli.run import reconstruct
 from rigor.cli.tables import format_table
+from rigor.config import PRESETS, nested_to_dotted
+from rigor.errors import ConfigError
 from rigor.io.readers import open_capture
 
 ABLATION_PRESETS = ("sequential", "legacy", "no-repair", "paper")
@@ -17,11 +19,21 @@ def add_parser(sub) -> None:
     p.add_argument("capture", help="capture folder")
     p.add_argument("--out", required=True, help="ablation directory (one run per preset inside)")
     p.add_argument("--presets", nargs="+", default=list(ABLATION_PRESETS), help="presets to run")
-    add_config_args(p)
+    add_config_args(p, preset_help="base preset applied under every ablation preset, e.g. fast for its sizes "
+                                   "(--set still wins)")
     p.set_defaults(func=run)
 
 
+def base_overrides(base: str) -> list[str]:
+    """``--set`` items of a base preset (e.g. ``fast``: its sizes) laid under each ablation preset. A base that
+    is itself an ablation preset (other than the empty ``paper``) would override every run: refused."""
+    if base in ABLATION_PRESETS and PRESETS[base]:
+        raise ConfigError(f"--preset {base} would override every ablation preset; choose the runs with --presets")
+    return [f"{k}={json.dumps(v)}" for k, v in nested_to_dotted(PRESETS[base]).items()]
+
+
 def run(args) -> int:
+    args.set = base_overrides(args.preset) + list(args.set)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     synthetic = open_capture(Path(args.capture)).ground_truth is not None

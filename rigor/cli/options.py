@@ -9,9 +9,9 @@ from rigor.config import PRESETS, RigorConfig, load_config
 from rigor.errors import ConfigError
 
 
-def add_config_args(p, preset_default: str = "paper") -> None:
+def add_config_args(p, preset_default: str = "paper", preset_help: str = "named preset") -> None:
     p.add_argument("--config", help="YAML file with config overrides")
-    p.add_argument("--preset", default=preset_default, choices=list(PRESETS), help="named preset")
+    p.add_argument("--preset", default=preset_default, choices=list(PRESETS), help=preset_help)
     p.add_argument("--predictor", choices=["simulated", "da3"], help="predictor (default: simulated on synthetic "
                    "captures, da3 otherwise)")
     p.add_argument("--weights", help="DA3 checkpoint directory (config.json + model.safetensors)")

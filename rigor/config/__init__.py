@@ -59,6 +59,15 @@ def deep_merge(base: dict, over: dict) -> dict:
     return out
 
 
+def nested_to_dotted(nested: dict, prefix: str = "") -> dict[str, Any]:
+    """``{"verify": {"scale_max": 1.3}}`` -> ``{"verify.scale_max": 1.3}`` (the inverse of dotted_to_nested)."""
+    out: dict[str, Any] = {}
+    for key, value in nested.items():
+        name = f"{prefix}{key}"
+        out.update(nested_to_dotted(value, name + ".") if isinstance(value, dict) else {name: value})
+    return out
+
+
 def dotted_to_nested(overrides: dict[str, Any]) -> dict:
     """``{"verify.scale_max": 1.3}`` -> ``{"verify": {"scale_max": 1.3}}``."""
     nested: dict = {}
