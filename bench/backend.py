@@ -33,24 +33,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-import rigor.fusion
-from rigor.align import align_blocks
+from rigor.method.align import align_blocks
 from rigor.backends.classical import ClassicalDescriptor
-from rigor.backends.protocols import ViewInput
-from rigor.blocks import make_blocks
+from rigor.core.prediction import ViewInput
+from rigor.method.blocks import make_blocks
 from rigor.config import load_config
-from rigor.fusion import StreamingFusion, owned_local, owner_points
+from rigor.method.fuse.fusion import StreamingFusion, owned_local, owner_points
 from rigor.io.images import read_equirect
 from rigor.io.readers import open_capture
-from rigor.loops import loop_jobs
+from rigor.method.loops.jobs import loop_jobs
 from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
-from rigor.posegraph import LoopEdge, optimize_pose_graph
-from rigor.render import equirect_to_views
-from rigor.retrieval import cyclic_candidates
-from rigor.rig import repair_block
+from rigor.method.graph import LoopEdge, optimize_pose_graph
+from rigor.method.render import equirect_to_views
+from rigor.method.loops.retrieval import cyclic_candidates
+from rigor.method.repair.rig_fit import repair_block
 from rigor.synthetic.capture_writer import synthesize_capture
 from rigor.synthetic.simulator import SimulatedPredictor
-from rigor.verify import verify_loop
+from rigor.method.loops.verify import verify_loop
 
 W, H = 504, 336
 
@@ -105,21 +104,6 @@ class Timer:
         return out
 
 
-def finalize_without_ply_time(fusion: StreamingFusion, ply: str, fcfg, tm: Timer) -> dict:
-    """``fusion.finalize`` with its PLY write timed apart (as ``fusion_ply_io``) and subtracted, so the
-    ``fusion_cleanup`` row is the occupancy cleanup (its chunked re-reads of the raw file included)."""
-    real = rigor.fusion.write_ply
-    t0, c0 = tm.s.get("fusion_ply_io", 0.0), tm.cpu.get("fusion_ply_io", 0.0)
-    rigor.fusion.write_ply = lambda *a, **k: tm("fusion_ply_io", real, *a, **k)
-    try:
-        stats = fusion.finalize(ply, fcfg)
-    finally:
-        rigor.fusion.write_ply = real
-    tm.s["fusion_cleanup"] = tm.s.get("fusion_cleanup", 0.0) - (tm.s["fusion_ply_io"] - t0)
-    tm.cpu["fusion_cleanup"] = tm.cpu.get("fusion_cleanup", 0.0) - (tm.cpu["fusion_ply_io"] - c0)
-    return stats
-
-
 def run_back_end(cfg, views, blocks, preds, predict, tm: Timer) -> dict:
     """Every back-end stage once, timed per stage into ``tm`` (joint predictions are made but not timed)."""
     seq = [tm("align", lambda k: align_blocks(preds[k - 1], blocks[k - 1], preds[k], blocks[k], cfg.align).S, k)
@@ -142,7 +126,7 @@ def run_back_end(cfg, views, blocks, preds, predict, tm: Timer) -> dict:
             pts, cols = tm("fusion", owner_points, p.depth, p.conf, p.K, r.T_block_cam, p.images, owned_local(b),
                            G[b.index], b.index, cfg.fusion)
             tm("fusion_stream_io", fusion.add, pts, cols)
-        stats = tm("fusion_cleanup", finalize_without_ply_time, fusion, f"{tmp}/cloud.ply", cfg.fusion, tm)
+        _, _, stats = tm("fusion_cleanup", fusion.finalize, cfg.fusion)
     return {"candidates": len(cands), "jobs": len(jobs), "accepted": len(loops), "points": stats.get("n_kept")}
 
 

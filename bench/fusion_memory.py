@@ -54,10 +54,11 @@ def synthetic_block(block, rng):
 
 
 def child(n_panoramas: int) -> dict:
-    from rigor.blocks import make_blocks
+    from rigor.method.blocks import make_blocks
     from rigor.config.stages import FusionConfig
-    from rigor.fusion import StreamingFusion, owned_local, owner_points
+    from rigor.method.fuse.fusion import StreamingFusion, owned_local, owner_points
     from rigor.geometry.sim3 import Sim3
+    from rigor.io.ply import write_ply
 
     cfg = FusionConfig()
     rng = np.random.default_rng(0)
@@ -71,7 +72,8 @@ def child(n_panoramas: int) -> dict:
             sf.add(pts, cols)
             del depth, conf, images
         rss_add = peak_rss_mib()
-        stats = sf.finalize(Path(tmp) / "cloud.ply", cfg)
+        kept, kept_cols, stats = sf.finalize(cfg)
+        write_ply(Path(tmp) / "cloud.ply", kept, kept_cols)  # what the export step writes
         ply_mib = (Path(tmp) / "cloud.ply").stat().st_size / 2**20
     return {"n_panoramas": n_panoramas, "n_blocks": len(blocks), "n_points_fused": stats["n_input"],
             "n_points_kept": stats["n_kept"], "ply_mib": round(ply_mib, 1),

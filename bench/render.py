@@ -1,4 +1,4 @@
-"""Benchmark of rigor.render: four 768x512 views from a 2048x1024 equirect (uint8 RGB, bilinear).
+"""Benchmark of rigor.method.render: four 768x512 views from a 2048x1024 equirect (uint8 RGB, bilinear).
 
 Run: ``.venv/bin/python bench/render.py [--runs 50]``. Prints the date, the machine and the median time per
 panorama (maps cached, as in the pipeline), plus the one-off map construction and the nearest-neighbour mask
@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from rigor.config.stages import RenderConfig
-from rigor.render import _maps, _remap_maps, equirect_mask_to_views, equirect_to_views
+from rigor.method.render import _maps, _remap_maps, equirect_mask_to_views, equirect_to_views
 from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
 
 

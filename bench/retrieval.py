@@ -12,7 +12,7 @@ import tracemalloc
 import numpy as np
 
 from rigor.config.stages import RetrievalConfig
-from rigor.retrieval import cyclic_candidates
+from rigor.method.loops.retrieval import cyclic_candidates
 
 
 def make_desc(P: int, D: int, seed: int = 0) -> np.ndarray:

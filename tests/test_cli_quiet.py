@@ -15,5 +15,5 @@ def test_task_run_info_is_dropped_warnings_and_rigor_lines_kept():
     assert not quiet_run_records(_record("prefect.flow_runs", logging.INFO))
     assert quiet_run_records(_record("prefect.task_runs", logging.WARNING))
     assert quiet_run_records(_record("prefect.flow_runs", logging.ERROR))
-    assert quiet_run_records(_record("rigor.fusion", logging.INFO))
+    assert quiet_run_records(_record("rigor.method.fuse.fusion", logging.INFO))
     assert quiet_run_records(_record("prefect", logging.INFO))  # e.g. "Starting temporary server"

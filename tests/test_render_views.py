@@ -1,4 +1,4 @@
-"""rigor.render: sampling maps against closed forms, pixel-centre round trips, colour-coded directions,
+"""rigor.method.render: sampling maps against closed forms, pixel-centre round trips, colour-coded directions,
 seam wrap, pole clamp, nearest sampling and dtype handling."""
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from rigor.errors import CaptureError
 from rigor.geometry.camera import intrinsics_from_hfov, project_points
 from rigor.geometry.equirect import equirect_dirs, equirect_pixels_to_dirs
 from rigor.geometry.views import view_rotation
-from rigor.render import equirect_mask_to_views, equirect_to_views, view_intrinsics, view_maps
+from rigor.method.render import equirect_mask_to_views, equirect_to_views, view_intrinsics, view_maps
 
 ODD = RenderConfig(fov_deg=95.0, width_px=33, height_px=17)  # odd sizes: a pixel sits on the optical axis
 SMALL = RenderConfig(fov_deg=95.0, width_px=48, height_px=32)

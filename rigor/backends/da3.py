@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from rigor.backends import device as dev
-from rigor.backends.protocols import BlockPrediction, ViewInput
+from rigor.core.prediction import BlockPrediction, ViewInput
 from rigor.backends.weights import DA3_NESTED, KnownWeights, hash_and_verify, require_files, strict_load
 from rigor.config.backends import DA3Config
 from rigor.errors import BackendError, PredictionError, WeightsMissingError

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from rigor.backends import device as dev
-from rigor.backends.protocols import ViewInput
+from rigor.core.prediction import ViewInput
 from rigor.backends.weights import GROUNDING_DINO, SAM2, require_files
 from rigor.config.backends import GroundedSamConfig
 from rigor.errors import BackendError

@@ -5,19 +5,18 @@
 | ``NoneMasker`` | all False |
 | ``OracleMasker`` | the synthetic ground-truth person masks (``ViewInput.gt_mask``) |
 | ``HogPersonMasker`` | OpenCV's HOG people detector (a linear SVM shipped inside OpenCV, no files), boxes filled and dilated |
-| ``StaticMaskMasker(inner, path, render_cfg)`` | ``inner``'s mask OR a static device mask projected from an equirect PNG |
+| ``StaticMaskMasker(inner, path, project)`` | ``inner``'s mask OR a static device mask projected from an equirect PNG |
 """
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cv2
 import numpy as np
 
 from rigor.backends.protocols import Masker, ViewInput
-from rigor.config.stages import RenderConfig
 from rigor.errors import BackendError
 
 
@@ -105,10 +104,13 @@ class StaticMaskMasker:
     """OR of an inner masker and a fixed device mask (e.g. the camera operator's helmet or a pole).
 
     ``equirect_mask_path``: PNG of the equirect size ratio 2:1, nonzero = suppress; projected once to the
-    four views with ``rigor.render.equirect_mask_to_views`` and indexed by each view's ``view_index``.
+    four views with ``project`` ((H, W) bool -> (4, h, w) bool; the run passes the render stage's
+    ``equirect_mask_to_views`` with its config, so the backends never import the method) and indexed by
+    each view's ``view_index``.
     """
 
-    def __init__(self, inner: Masker, equirect_mask_path: str | Path, render_cfg: RenderConfig):
+    def __init__(self, inner: Masker, equirect_mask_path: str | Path,
+                 project: Callable[[np.ndarray], np.ndarray]):
         path = Path(equirect_mask_path)
         raw = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if raw is None:
@@ -116,10 +118,8 @@ class StaticMaskMasker:
                                "nonzero = suppress)")
         if raw.shape[1] != 2 * raw.shape[0]:
             raise BackendError(f"{path}: static mask is {raw.shape[1]}x{raw.shape[0]}, expected 2:1 equirect")
-        from rigor.render import equirect_mask_to_views
-
         self.inner = inner
-        self.views_mask = equirect_mask_to_views(raw != 0, render_cfg)  # (4, h, w) bool
+        self.views_mask = np.asarray(project(raw != 0), dtype=bool)  # (4, h, w)
         self._sha = hashlib.sha256(path.read_bytes()).hexdigest()
 
     @property

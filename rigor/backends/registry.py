@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import importlib
 import logging
+from typing import Callable
+
+import numpy as np
 
 from rigor.backends.protocols import Descriptor, Masker, Predictor
 from rigor.config.backends import DescriptorConfig, MaskerConfig
-from rigor.config.stages import RenderConfig
 from rigor.errors import BackendError
 from rigor.io.capture import Capture
 
@@ -51,8 +53,9 @@ def make_descriptor(cfg: DescriptorConfig) -> Descriptor:
     raise BackendError(f"unknown descriptor kind {cfg.kind!r}; choose classical or salad")
 
 
-def make_masker(cfg: MaskerConfig, render_cfg: RenderConfig) -> Masker:
-    """The masker of ``cfg.kind``, OR-ed with ``cfg.static_mask`` (equirect PNG) when one is given."""
+def make_masker(cfg: MaskerConfig, project_mask: Callable[[np.ndarray], np.ndarray] | None = None) -> Masker:
+    """The masker of ``cfg.kind``, OR-ed with ``cfg.static_mask`` (equirect PNG) when one is given;
+    ``project_mask`` maps that equirect mask (H, W) bool to the four views (4, h, w) bool (required then)."""
     from rigor.backends import maskers
 
     if cfg.kind == "none":
@@ -66,5 +69,7 @@ def make_masker(cfg: MaskerConfig, render_cfg: RenderConfig) -> Masker:
     else:
         raise BackendError(f"unknown masker kind {cfg.kind!r}; choose oracle, none, hog or grounded-sam")
     if cfg.static_mask:
-        return maskers.StaticMaskMasker(inner, cfg.static_mask, render_cfg)
+        if project_mask is None:
+            raise BackendError("a static mask needs the view projection (make_masker(cfg, project_mask))")
+        return maskers.StaticMaskMasker(inner, cfg.static_mask, project_mask)
     return inner

@@ -42,7 +42,7 @@ def run(args) -> int:
     from rigor.config.stages import RenderConfig
     from rigor.geometry.views import N_VIEWS, VIEW_YAWS_DEG, view_rotation
     from rigor.io.images import read_equirect, write_image
-    from rigor.render import equirect_to_views, view_intrinsics
+    from rigor.method.render import equirect_to_views, view_intrinsics
 
     w, h = parse_size(args.size)
     try:

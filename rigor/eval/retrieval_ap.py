@@ -1,12 +1,12 @@
 """The paper's retrieval ablation metric (§4.3): panorama-pair AP and recall at 99 % precision against
 ground-truth positions (positives <= 1.5 m, negatives >= 3 m, gap >= 80; in-between pairs ignored).
-Scores come from :func:`rigor.retrieval.pair_scores`."""
+Scores come from :func:`rigor.core.descriptor_scores.pair_scores`."""
 from __future__ import annotations
 
 import numpy as np
 
 from rigor.errors import RigorError
-from rigor.retrieval import pair_scores
+from rigor.core.descriptor_scores import pair_scores
 
 
 def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:

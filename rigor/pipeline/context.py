@@ -5,7 +5,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, partial
 from pathlib import Path
 from typing import Callable
 
@@ -15,6 +15,14 @@ from rigor.io.runlog import RunLog
 from rigor.io.store import ArtifactRef, ArtifactStore
 
 log = logging.getLogger(__name__)
+
+
+def mask_projection(cfg: RigorConfig) -> Callable:
+    """The render stage's equirect-mask projection under ``cfg.render``, handed to the masker backends
+    (which never import the method)."""
+    from rigor.method.render import equirect_mask_to_views
+
+    return partial(equirect_mask_to_views, cfg=cfg.render)
 
 
 @dataclass
@@ -49,7 +57,7 @@ class RunContext:
     def masker(self):
         from rigor.backends.registry import make_masker
 
-        return make_masker(self.cfg.masker, self.cfg.render)
+        return make_masker(self.cfg.masker, mask_projection(self.cfg))
 
     def check_backends(self) -> None:
         """Construct every backend the run needs now (fail fast on missing weights)."""

@@ -11,7 +11,7 @@ from rigor.errors import OutputDirError
 from rigor.io.readers import open_capture
 from rigor.io.runlog import RunLog
 from rigor.io.store import ArtifactStore
-from rigor.pipeline.context import RunContext
+from rigor.pipeline.context import RunContext, mask_projection
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +63,7 @@ def make_backends(cfg: RigorConfig, capture) -> dict:
     """Construct every backend the run needs (a missing checkpoint raises a clear error now)."""
     from rigor.backends.registry import make_descriptor, make_masker, make_predictor
 
-    out = {"masker": make_masker(cfg.masker, cfg.render), "predictor": make_predictor(cfg, capture)}
+    out = {"masker": make_masker(cfg.masker, mask_projection(cfg)), "predictor": make_predictor(cfg, capture)}
     if cfg.retrieval.mode != "none":
         out["descriptor"] = make_descriptor(cfg.descriptor)
     return out

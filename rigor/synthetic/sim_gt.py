@@ -1,7 +1,7 @@
 """Ground truth of the views, as the simulated predictor sees it (an injected source, so the error model is
 testable without a world).
 
-Global view id ``g = 4 * pano_index + view_index`` (rigor.blocks). Poses are ``T_world_cam`` (4, 4) float64,
+Global view id ``g = 4 * pano_index + view_index`` (rigor.method.blocks). Poses are ``T_world_cam`` (4, 4) float64,
 camera-to-world, OpenCV camera frame, z-up world; depth is z-depth in metres, (h, w) float32, NaN where the
 ray hits nothing.
 

@@ -19,7 +19,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from rigor.backends.protocols import BlockPrediction, ViewInput
+from rigor.core.prediction import BlockPrediction, ViewInput
 from rigor.config.simulator import SimulatorConfig
 from rigor.config.stages import RenderConfig
 from rigor.errors import BackendError

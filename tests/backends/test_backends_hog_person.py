@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from rigor.backends.maskers import HogPersonMasker, hog_available
-from rigor.backends.protocols import ViewInput
+from rigor.core.prediction import ViewInput
 from rigor.config.stages import RenderConfig
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.views import pano_rotation_from_heading
-from rigor.render import view_intrinsics
+from rigor.method.render import view_intrinsics
 from rigor.synthetic import textures as tx
 from rigor.synthetic.mesh import MeshBuilder
 from rigor.synthetic.people import Person

@@ -1,6 +1,8 @@
 """Maskers: shapes (N, H, W) bool, True = suppress; oracle, none, hog, static device mask."""
 from __future__ import annotations
 
+from functools import partial
+
 import cv2
 import numpy as np
 import pytest
@@ -10,8 +12,10 @@ from rigor.backends.maskers import (HogPersonMasker, NoneMasker, OracleMasker, S
 from rigor.backends.protocols import Masker, ViewInput
 from rigor.config.stages import RenderConfig
 from rigor.errors import BackendError
+from rigor.method.render import equirect_mask_to_views
 
 RENDER = RenderConfig(width_px=48, height_px=32)
+PROJECT = partial(equirect_mask_to_views, cfg=RENDER)
 
 
 def _views(n=3, gt=True):
@@ -43,7 +47,7 @@ def test_static_mask_is_ored_per_view(tmp_path):
     eq[40:, :] = 255  # below 22.5° (e.g. the operator) is suppressed: every view's bottom row
     path = tmp_path / "device.png"
     cv2.imwrite(str(path), eq)
-    m = StaticMaskMasker(OracleMasker(), path, RENDER)
+    m = StaticMaskMasker(OracleMasker(), path, PROJECT)
     vs = _views(4)
     out = m.mask(vs)
     assert out.shape == (4, 32, 48)
@@ -54,10 +58,10 @@ def test_static_mask_is_ored_per_view(tmp_path):
 
 def test_static_mask_must_be_readable_and_2to1(tmp_path):
     with pytest.raises(BackendError, match="cannot read"):
-        StaticMaskMasker(NoneMasker(), tmp_path / "missing.png", RENDER)
+        StaticMaskMasker(NoneMasker(), tmp_path / "missing.png", PROJECT)
     cv2.imwrite(str(tmp_path / "sq.png"), np.zeros((32, 32), np.uint8))
     with pytest.raises(BackendError, match="2:1"):
-        StaticMaskMasker(NoneMasker(), tmp_path / "sq.png", RENDER)
+        StaticMaskMasker(NoneMasker(), tmp_path / "sq.png", PROJECT)
 
 
 def test_pinned_opencv_has_the_hog_people_detector():

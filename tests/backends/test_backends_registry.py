@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import sys
+from functools import partial
 
 import pytest
 
@@ -13,13 +14,14 @@ from rigor.config.backends import DescriptorConfig, MaskerConfig
 from rigor.config.stages import RenderConfig
 from rigor.errors import BackendError
 from rigor.io.capture import Capture, Panorama
+from rigor.method.render import equirect_mask_to_views
 
 
 def test_weight_free_defaults_do_not_import_torch():
     before = "torch" in sys.modules
     assert isinstance(registry.make_descriptor(DescriptorConfig()), ClassicalDescriptor)
-    assert isinstance(registry.make_masker(MaskerConfig(kind="none"), RenderConfig()), NoneMasker)
-    assert isinstance(registry.make_masker(MaskerConfig(), RenderConfig()), OracleMasker)
+    assert isinstance(registry.make_masker(MaskerConfig(kind="none")), NoneMasker)
+    assert isinstance(registry.make_masker(MaskerConfig()), OracleMasker)
     if not before:
         assert "torch" not in sys.modules
 
@@ -37,7 +39,11 @@ def test_static_mask_wraps_the_inner_masker(tmp_path):
 
     path = tmp_path / "m.png"
     cv2.imwrite(str(path), np.zeros((32, 64), np.uint8))
-    m = registry.make_masker(MaskerConfig(kind="none", static_mask=str(path)), RenderConfig(width_px=32, height_px=16))
+    project = partial(equirect_mask_to_views, cfg=RenderConfig(width_px=32, height_px=16))
+    m = registry.make_masker(MaskerConfig(kind="none", static_mask=str(path)), project)
+    assert m.views_mask.shape == (4, 16, 32)
+    with pytest.raises(BackendError, match="needs the view projection"):
+        registry.make_masker(MaskerConfig(kind="none", static_mask=str(path)))
     assert isinstance(m, StaticMaskMasker) and isinstance(m.inner, NoneMasker)
 
 

@@ -10,7 +10,7 @@ import pytest
 from flows_cases import (assert_same_outputs, copy_run, counting_predictions, loop_capture, only,
                          output_bytes, reference_run, run_direct, small_config, statuses, units)
 from rigor.io import runlog
-from rigor.pipeline.evaluate import RUN_FILES
+from rigor.pipeline.units_eval import RUN_FILES
 
 pytestmark = pytest.mark.slow
 UPSTREAM = ("render", "predict", "align", "repair")

@@ -6,15 +6,15 @@ import json
 import numpy as np
 import pytest
 
-from rigor.align import align_blocks, block_correspondences, pose_sim3
-from rigor.backends.protocols import BlockPrediction
-from rigor.blocks import make_blocks
+from rigor.method.align import align_blocks, block_correspondences, pose_sim3
+from rigor.core.prediction import BlockPrediction
+from rigor.method.blocks import make_blocks
 from rigor.config.stages import AlignConfig
 from rigor.geometry.camera import backproject_depth, intrinsics_from_hfov
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import rotation_angle_deg, so3_exp
-from rigor.sim3_fit import AlignmentError, irls_sim3, weighted_sim3
+from rigor.method.sim3_fit import AlignmentError, irls_sim3, weighted_sim3
 
 H, W = 24, 36
 S_TRUE = Sim3(1.17, so3_exp([0.2, -0.4, 0.3]), np.array([0.8, -1.5, 2.0]))

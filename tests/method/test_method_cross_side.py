@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rigor.config.stages import CrossSideConfig
-from rigor.cross_side import CrossSideResult, cross_side_check, even_indices, passes, select_side
+from rigor.method.loops.cross_side import CrossSideResult, cross_side_check, even_indices, passes, select_side
 
 
 def corridor(length_m=10.0, half_width_m=1.0, height_m=3.0, step=0.1):

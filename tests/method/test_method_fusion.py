@@ -2,14 +2,13 @@
 import numpy as np
 import pytest
 
-from rigor.blocks import make_blocks
-from rigor.cleanup import occupancy_cleanup, occupancy_cleanup_with_stats
+from rigor.method.blocks import make_blocks
+from rigor.method.fuse.cleanup import occupancy_cleanup, occupancy_cleanup_with_stats
 from rigor.config.stages import FusionConfig
-from rigor.fusion import StreamingFusion, fusion_threshold, owned_local, owner_points
+from rigor.method.fuse.fusion import StreamingFusion, fusion_threshold, owned_local, owner_points
 from rigor.geometry.camera import backproject_depth, intrinsics_from_hfov
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import rot_z
-from rigor.io.ply import read_ply
 
 H, W = 6, 8
 
@@ -109,15 +108,14 @@ def test_streaming_fusion_writes_the_cleaned_cloud(tmp_path):
     for p in chunks:
         sf.add(p, rng.integers(0, 255, p.shape, dtype=np.uint8))
     sf.add(np.array([[9.0, 9.0, 9.0]], np.float32), np.zeros((1, 3), np.uint8))
-    stats = sf.finalize(tmp_path / "cloud.ply", cfg)
-    pts, cols = read_ply(tmp_path / "cloud.ply")
+    pts, cols, stats = sf.finalize(cfg)
     assert stats["n_input"] == 6001 and stats["n_kept"] == 6000 == len(pts) and stats["n_blocks"] == 4
     np.testing.assert_allclose(np.sort(pts[:, 0]), np.sort(np.concatenate(chunks)[:, 0]), atol=1e-7)
     assert cols.dtype == np.uint8 and not (tmp_path / "tmp" / "points.raw").exists()
 
 
 def test_streaming_in_chunks_equals_in_memory_cleanup(tmp_path, monkeypatch):
-    import rigor.fusion as fusion
+    import rigor.method.fuse.fusion as fusion
     monkeypatch.setattr(fusion, "CHUNK_POINTS", 700)
     cfg = FusionConfig()
     rng = np.random.default_rng(2)
@@ -127,9 +125,8 @@ def test_streaming_in_chunks_equals_in_memory_cleanup(tmp_path, monkeypatch):
     sf = StreamingFusion(tmp_path / "t")
     for a in range(0, len(pts), 1000):
         sf.add(pts[a:a + 1000], cols[a:a + 1000])
-    stats = sf.finalize(tmp_path / "c.ply", cfg)
+    got, got_cols, stats = sf.finalize(cfg)
     keep, ref = occupancy_cleanup_with_stats(pts, cols, cfg)
-    got, got_cols = read_ply(tmp_path / "c.ply")
     np.testing.assert_array_equal(got.astype(np.float32), pts[keep])
     np.testing.assert_array_equal(got_cols, cols[keep])
     assert {k: stats[k] for k in ref} == ref

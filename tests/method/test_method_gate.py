@@ -2,8 +2,8 @@
 import numpy as np
 
 from rigor.config.stages import CrossSideConfig, VerifyConfig
-from rigor.cross_side import cross_side_check
-from rigor.gate import gate_loop
+from rigor.method.loops.cross_side import cross_side_check
+from rigor.method.loops.gate import gate_loop
 
 NO_CROSS = VerifyConfig(cross_side=CrossSideConfig(enabled=False))
 

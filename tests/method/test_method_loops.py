@@ -1,10 +1,10 @@
 """Candidate -> block pairs and joint windows, and per-block-pair dedupe."""
 import random
 
-from rigor.blocks import make_blocks, owner_of_view
+from rigor.method.blocks import make_blocks, owner_of_view
 from rigor.config.stages import VerifyConfig
-from rigor.loops import loop_jobs, window_in_block
-from rigor.retrieval import LoopCandidate
+from rigor.method.loops.jobs import loop_jobs, window_in_block
+from rigor.method.loops.retrieval import LoopCandidate
 
 
 def cand(pa, pb, score, va=0, vb=0):

@@ -7,7 +7,7 @@ from rigor.config.stages import GraphConfig
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import rot_z, so3_exp
-from rigor.posegraph import LoopEdge, chain, optimize_pose_graph, sim3_from_gtsam, sim3_to_gtsam
+from rigor.method.graph import LoopEdge, chain, optimize_pose_graph, sim3_from_gtsam, sim3_to_gtsam
 
 
 def random_sim3(rng, scale_range=(0.5, 2.0)):

@@ -5,7 +5,8 @@ import pytest
 from rigor.config.stages import RetrievalConfig
 from rigor.errors import RigorError
 from rigor.eval.retrieval_ap import average_precision, recall_at_precision, retrieval_ap
-from rigor.retrieval import LoopCandidate, capture_nms, cyclic_candidates, pair_scores, retrieve, single_view_candidates
+from rigor.core.descriptor_scores import pair_scores
+from rigor.method.loops.retrieval import LoopCandidate, capture_nms, cyclic_candidates, retrieve, single_view_candidates
 
 
 def unit(x):

@@ -1,14 +1,16 @@
-"""The fast code paths of the back end give exactly the results of the plain formulations they replace."""
+"""The fast code paths of the back end: exact for integer work (index selection, voxel counts), within
+floating-point tolerance of the plain formulations they replace (another CPU or BLAS gives other last bits)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rigor.sim3_fit import _residuals, weighted_sim3
+from rigor.method.sim3_fit import _residuals, weighted_sim3
 from rigor.backends.classical import _mod_pi, colour_grid, colour_grids, orientation_grid, orientation_grids
-from rigor.cleanup import _OFFSETS, dense_table, nth_true, occupied_voxels, voxel_grid, voxel_keys
+from rigor.core.numerics import nth_true
+from rigor.method.fuse.cleanup import _OFFSETS, dense_table, occupied_voxels, voxel_grid, voxel_keys
 from rigor.config.stages import FusionConfig
-from rigor.fusion import block_rng, fusion_threshold, owner_points
+from rigor.method.fuse.fusion import block_rng, fusion_threshold, owner_points
 from rigor.geometry.sim3 import Sim3
 
 
@@ -58,7 +60,7 @@ def _owner_points_reference(depth, conf, K, T, images, lo, hi, G, index, cfg):
     return G.apply(X).astype(np.float32), images[v, r, col]
 
 
-def test_owner_points_bit_identical_to_einsum_formulation():
+def test_owner_points_match_the_einsum_formulation():
     rng = np.random.default_rng(2)
     N, h, w = 6, 20, 30
     depth = rng.uniform(0.5, 5, (N, h, w)).astype(np.float32)
@@ -75,25 +77,33 @@ def test_owner_points_bit_identical_to_einsum_formulation():
     for cfg in (FusionConfig(sample_ratio=0.3), FusionConfig(sample_ratio=0.3, conf_threshold_coef=0.0)):
         pts, cols = owner_points(depth, conf, K, T, images, range(1, 5), G, 7, cfg)
         ref_pts, ref_cols = _owner_points_reference(depth, conf, K, T, images, 1, 5, G, 7, cfg)
-        assert len(pts) > 50 and np.array_equal(pts, ref_pts) and np.array_equal(cols, ref_cols)
+        assert len(pts) > 50 and pts.shape == ref_pts.shape and np.array_equal(cols, ref_cols)  # same pixels
+        np.testing.assert_allclose(pts, ref_pts, rtol=1e-6, atol=1e-6)
 
 
-def test_weighted_sim3_and_residuals_bit_identical_to_row_formulation():
+def test_weighted_sim3_recovers_a_known_similarity_and_its_residuals():
     rng = np.random.default_rng(3)
+    R_true = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    R_true *= np.sign(np.linalg.det(R_true))
+    t_true = np.array([2.0, -1.0, 0.5])
     src = rng.normal(size=(500, 3))
-    dst = 1.7 * src @ np.linalg.qr(rng.normal(size=(3, 3)))[0].T + 0.01 * rng.normal(size=(500, 3)) + 2.0
+    dst = 1.7 * src @ R_true.T + t_true
     w = rng.random(500)
+    S = weighted_sim3(src, dst, w)  # noise-free: the exact answer, whatever the weights
+    assert abs(S.s - 1.7) < 1e-12
+    np.testing.assert_allclose(S.R, R_true, atol=1e-12)
+    np.testing.assert_allclose(S.t, t_true, atol=1e-12)
+    noisy = dst + 0.01 * rng.normal(size=dst.shape)
+    S = weighted_sim3(src, noisy, w)
+    # rms_ratio scale (reference §5): sqrt of the ratio of weighted spreads about the weighted centroids
     wn = w / w.sum()
-    mu_s, mu_d = wn @ src, wn @ dst
-    xs, xd = src - mu_s, dst - mu_d
-    s = np.sqrt((wn @ np.einsum("ij,ij->i", xd, xd)) / (wn @ np.einsum("ij,ij->i", xs, xs)))
-    U, _, Vt = np.linalg.svd((xs * wn[:, None]).T @ xd)
-    R = Vt.T @ np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))]) @ U.T
-    S = weighted_sim3(src, dst, w)
-    assert S.s == s and np.array_equal(S.R, R) and np.array_equal(S.t, mu_d - s * R @ mu_s)
-    diff = dst - src @ np.ascontiguousarray((S.s * S.R).T) - S.t
-    ref = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-    assert np.array_equal(_residuals(S, np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T)), ref)
+    spread = lambda x: wn @ ((x - wn @ x) ** 2).sum(axis=1)  # noqa: E731
+    assert abs(S.s - np.sqrt(spread(noisy) / spread(src))) < 1e-12
+    assert abs(S.s - 1.7) < 1e-3 and np.degrees(np.arccos(np.clip((np.trace(S.R.T @ R_true) - 1) / 2, -1, 1))) < 0.1
+    np.testing.assert_allclose(S.R @ S.R.T, np.eye(3), atol=1e-12)
+    expected = np.linalg.norm(noisy - S.apply(src), axis=1)
+    np.testing.assert_allclose(_residuals(S, np.ascontiguousarray(src.T), np.ascontiguousarray(noisy.T)), expected,
+                               rtol=1e-12, atol=1e-14)
 
 
 def test_batched_descriptor_histograms_equal_per_image_ones():
@@ -103,15 +113,16 @@ def test_batched_descriptor_histograms_equal_per_image_ones():
     gx[:, :2] = -1.0
     raw = np.arctan2(gy, gx)
     ang = _mod_pi(raw)
-    assert np.array_equal(ang, np.mod(raw, np.pi)) and ang.dtype == np.float32
+    assert ang.dtype == np.float32 and ang.min() >= 0 and ang.max() < np.pi
+    np.testing.assert_allclose(ang, np.mod(raw, np.pi), atol=1e-6)
     mag = np.sqrt(gx * gx + gy * gy)
     fine, coarse = orientation_grids(mag, ang, (4, 2), 8)
     im = rng.random((3, 24, 24, 3)).astype(np.float32)
     col = colour_grids(im, 3, 4)
     for i in range(3):
-        assert np.array_equal(fine[i], orientation_grid(mag[i], ang[i], 4, 8))
-        assert np.array_equal(coarse[i], orientation_grid(mag[i], ang[i], 2, 8))
-        assert np.array_equal(col[i], colour_grid(im[i], 3, 4))
+        np.testing.assert_allclose(fine[i], orientation_grid(mag[i], ang[i], 4, 8), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(coarse[i], orientation_grid(mag[i], ang[i], 2, 8), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(col[i], colour_grid(im[i], 3, 4), rtol=1e-5, atol=1e-6)
     single = orientation_grid(mag[0], ang[0], 4, 8)  # the per-image oracle (loop of the old code)
     pos = ang[0] / np.pi * 8 - 0.5
     lo = np.floor(pos)
@@ -119,4 +130,4 @@ def test_batched_descriptor_histograms_equal_per_image_ones():
     cell = (cells[:, None] * 4 + cells[None, :]).astype(np.int64)
     ref = np.bincount((cell * 8 + np.mod(lo, 8).astype(np.int64)).ravel(), (mag[0] * (1 - (pos - lo))).ravel(), 128)
     ref += np.bincount((cell * 8 + np.mod(lo + 1, 8).astype(np.int64)).ravel(), (mag[0] * (pos - lo)).ravel(), 128)
-    assert np.array_equal(single, ref)
+    np.testing.assert_allclose(single, ref, rtol=1e-5, atol=1e-5)

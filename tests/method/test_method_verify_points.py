@@ -6,12 +6,12 @@ import math
 
 import numpy as np
 
-from rigor.backends.protocols import BlockPrediction
+from rigor.core.prediction import BlockPrediction
 from rigor.config.stages import CrossSideConfig
-from rigor.cross_side import cross_side_check, even_indices
+from rigor.method.loops.cross_side import cross_side_check, even_indices
 from rigor.geometry.camera import intrinsics_from_hfov
 from rigor.geometry.so3 import rot_y
-from rigor.verify import preselected_points, world_points
+from rigor.method.loops.verify import preselected_points, world_points
 
 
 def _pred(seed: int, n: int = 5, h: int = 30, w: int = 40) -> tuple[BlockPrediction, np.ndarray]:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import rigor.backends.registry as registry
-from rigor.backends.protocols import BlockPrediction
+from rigor.core.prediction import BlockPrediction
 from rigor.cli import main
 
 from pipeline_fixtures import TINY

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigor.backends.protocols import ViewInput
+from rigor.core.prediction import ViewInput
 from rigor.config.simulator import SimulatorConfig
 from rigor.config.stages import RenderConfig
 from rigor.geometry.poses import invert_pose

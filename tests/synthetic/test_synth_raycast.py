@@ -1,4 +1,4 @@
-"""Renderer: closed-form depths, and agreement of equirect->views (rigor.render) with direct pinhole renders."""
+"""Renderer: closed-form depths, and agreement of equirect->views (rigor.method.render) with direct pinhole renders."""
 from __future__ import annotations
 
 import numpy as np
@@ -56,7 +56,7 @@ def test_cast_matches_render_and_people_are_flagged():
 
 
 def test_views_from_equirect_agree_with_pinhole_renders(setup):
-    from rigor.render import equirect_to_views
+    from rigor.method.render import equirect_to_views
 
     params, r = setup
     cfg = RenderConfig(width_px=96, height_px=64, fov_deg=95.0)

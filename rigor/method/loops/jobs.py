@@ -11,9 +11,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-from rigor.blocks import VIEWS_PER_PANO, Block, owner_of_view
+from rigor.method.blocks import VIEWS_PER_PANO, Block, owner_of_view
 from rigor.config.stages import VerifyConfig
-from rigor.retrieval import LoopCandidate
+from rigor.method.loops.retrieval import LoopCandidate
 
 log = logging.getLogger(__name__)
 

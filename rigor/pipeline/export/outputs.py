@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rigor.blocks import Block, owner_of_view
+from rigor.method.blocks import Block, owner_of_view
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3
 from rigor.geometry.views import view_rotations

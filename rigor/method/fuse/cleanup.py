@@ -21,40 +21,6 @@ CHUNK_POINTS = 1 << 20
 DENSE_MIN_VOXELS = 1 << 24  # a dense per-voxel table of up to this many bytes is always fine ...
 DENSE_BYTES_PER_POINT = 16  # ... and up to this many bytes per input point (else sorted-key lookups)
 
-_BYTE_SELECT = np.zeros((256, 8), dtype=np.int64)  # [b, j]: position of the j-th set bit of byte b (LSB first)
-for _b in range(256):
-    _bits = [i for i in range(8) if _b >> i & 1]
-    _BYTE_SELECT[_b, :len(_bits)] = _bits
-del _b, _bits
-
-
-def nth_true(mask: np.ndarray, ranks: np.ndarray) -> np.ndarray:
-    """``np.flatnonzero(mask)[ranks]`` without materialising every True index.
-
-    ``mask`` bool, any shape (C order); ``ranks`` (P,) int, each in ``[0, count_nonzero(mask))`` (sorted
-    ranks are fastest). Returns (P,) int64 flat indices. The mask is bit-packed (8 pixels a byte), the
-    byte holding each rank found on the cumulative popcounts, the bit in it from a table: exact integer
-    work, about 3x faster than ``flatnonzero`` on dense masks of millions of pixels.
-    """
-    packed = np.packbits(np.ascontiguousarray(mask).reshape(-1), bitorder="little")
-    counts = np.bitwise_count(packed)
-    cum = np.cumsum(counts, dtype=np.int64)
-    ranks = np.asarray(ranks, dtype=np.int64)
-    byte = np.searchsorted(cum, ranks, side="right")
-    within = ranks - cum[byte] + counts[byte]
-    return byte * 8 + _BYTE_SELECT[packed[byte], within]
-
-
-def unravel_3d(flat: np.ndarray, shape: tuple[int, int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``np.unravel_index(flat, shape)`` for a 3-D C-order shape and non-negative int64 ``flat`` (the same
-    integers, by division with remainder; ~3x faster)."""
-    plane = shape[1] * shape[2]
-    a = flat // plane
-    rest = flat - a * plane
-    b = rest // shape[2]
-    return a, b, rest - b * shape[2]
-
-
 def voxel_grid(lo: np.ndarray, hi: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Hashing grid for points within [lo, hi] (3,): origin (3,) int64 voxel index (one-voxel margin) and
     dims (3,) int64, so that every neighbour of an occupied voxel has a valid, unique key."""

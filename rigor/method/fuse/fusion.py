@@ -9,7 +9,7 @@ back-projected with the block's predicted K and (repaired) poses and moved to th
 
 :class:`StreamingFusion` appends each block's points to one raw file in the PLY vertex layout, so memory
 does not grow with the number of blocks; ``finalize`` runs the occupancy cleanup over all points (one
-pass, memory proportional to the output cloud) and writes the PLY.
+pass, memory proportional to the output cloud) and returns the kept points; the ``fuse`` unit stores them.
 """
 from __future__ import annotations
 
@@ -18,14 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from rigor.blocks import Block
-from rigor.cleanup import (CHUNK_POINTS, cleanup_stats, column_max, column_min, dense_table, finite_rows,
-                           keep_from_keys, kept_table, nth_true, occupied_voxels, unravel_3d, voxel_grid,
-                           voxel_keys_xyz)
 from rigor.config.stages import FusionConfig
+from rigor.core.numerics import nth_true, unravel_3d
 from rigor.errors import PredictionError, RigorError
 from rigor.geometry.sim3 import Sim3
-from rigor.io.ply import write_ply
+from rigor.method.blocks import Block
+from rigor.method.fuse.cleanup import (CHUNK_POINTS, cleanup_stats, column_max, column_min, dense_table,
+                                       finite_rows, keep_from_keys, kept_table, occupied_voxels, voxel_grid,
+                                       voxel_keys_xyz)
 
 log = logging.getLogger(__name__)
 
@@ -124,8 +124,8 @@ class StreamingFusion:
     """Accumulate fused points on disk: ``add`` per block, then ``finalize`` once.
 
     ``tmp_dir`` holds ``points.raw`` (the PLY vertex layout, 15 bytes per point). ``finalize`` reads it in
-    chunks: peak memory is about 17 bytes per input point (keys + sort) or the output cloud plus
-    ``write_ply``'s copies, whichever is larger; never the per-block arrays."""
+    chunks: peak memory is about 17 bytes per input point (keys + sort) or the output cloud, whichever is
+    larger; never the per-block arrays."""
 
     def __init__(self, tmp_dir: str | Path):
         self.tmp_dir = Path(tmp_dir)
@@ -165,7 +165,7 @@ class StreamingFusion:
 
     def _voxelise(self, cfg: FusionConfig):
         """First pass over the raw file: voxel keys (n,) int64 (0 where not finite), finite mask (n,), the
-        occupied voxels and their keep flags (:func:`rigor.cleanup.occupied_voxels`) and the dense table
+        occupied voxels and their keep flags (:func:`rigor.method.fuse.cleanup.occupied_voxels`) and the dense table
         (or None) that marks the occupied voxels."""
         n = self.n_points
         finite = np.zeros(n, dtype=bool)
@@ -188,9 +188,9 @@ class StreamingFusion:
         occ, ok = occupied_voxels(sorted_keys, dims, cfg, table)
         return keys, finite, occ, ok, table
 
-    def finalize(self, ply_path: str | Path, cfg: FusionConfig) -> dict:
-        """Occupancy cleanup over all added points, then the binary PLY at ``ply_path`` (atomic).
-        Returns the cleanup stats (JSON dict) plus ``n_blocks``."""
+    def finalize(self, cfg: FusionConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+        """Occupancy cleanup over all added points. Returns the kept points (M, 3) float32 in the world
+        frame, their colours (M, 3) uint8 and the cleanup stats (JSON dict) plus ``n_blocks``."""
         n = self.n_points
         keys, finite, occ, ok, table = self._voxelise(cfg)
         keep = finite.copy()
@@ -209,9 +209,8 @@ class StreamingFusion:
                 for i, name in enumerate(names):  # field by field: much faster than rec[m] on 15-byte records
                     out[at:at + k, i] = rec[name][m]
             at += k
-        write_ply(ply_path, pts, cols)
         stats = cleanup_stats(n, pts, len(occ), int(ok.sum()), cfg)
         stats["n_blocks"] = self.n_blocks
         log.info("fusion: %d blocks, %d points -> %d after cleanup", self.n_blocks, n, stats["n_kept"])
         self.raw_path.unlink(missing_ok=True)
-        return stats
+        return pts, cols, stats

@@ -4,7 +4,7 @@ The four views of a panorama share an optical centre and have known relative rot
 (rigor.geometry.views.view_rotation), so a predictor's camera-to-block poses should satisfy
 ``C_v ≈ C`` and ``R_v ≈ U Q_v``. :func:`fit_rig` fits (C, U) on the full set, else on the best 3-view
 subset; :func:`repair_block` replaces the single outlier view's pose by its consensus pose ``(U Q_v*, C)``
-when the overlap check (:mod:`rigor.rig_overlap`) confirms the repair. Depth, confidence and K are never
+when the overlap check (:mod:`rigor.method.repair.overlap`) confirms the repair. Depth, confidence and K are never
 changed, and the inliers keep their raw poses bit for bit.
 """
 from __future__ import annotations
@@ -18,13 +18,13 @@ from typing import Sequence
 
 import numpy as np
 
-from rigor.backends.protocols import BlockPrediction
+from rigor.core.prediction import BlockPrediction
 from rigor.config.stages import RepairConfig
 from rigor.errors import PredictionError
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.so3 import proj_so3, rotation_angle_deg
 from rigor.geometry.views import N_VIEWS, view_rotations
-from rigor.rig_overlap import OverlapCheck, validate_repair
+from rigor.method.repair.overlap import OverlapCheck, validate_repair
 
 log = logging.getLogger(__name__)
 

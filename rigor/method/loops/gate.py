@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from rigor.config.stages import VerifyConfig
-from rigor.cross_side import CrossSideResult, passes
+from rigor.method.loops.cross_side import CrossSideResult, passes
 
 
 def _le(x: float, bound: float) -> bool:

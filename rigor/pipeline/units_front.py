@@ -11,14 +11,14 @@ import logging
 
 import numpy as np
 
-from rigor.backends.protocols import ViewInput
-from rigor.blocks import Block, make_blocks
+from rigor.core.prediction import ViewInput
+from rigor.method.blocks import Block, make_blocks
 from rigor.io.capture import load_gt_mask
 from rigor.io.images import read_equirect
 from rigor.io.store import ArtifactRef, make_key
-from rigor.pipeline.arrays import apply_masks, prediction_from_arrays, prediction_to_arrays
+from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
 from rigor.pipeline.context import RunContext
-from rigor.render import equirect_mask_to_views, equirect_to_views
+from rigor.method.render import equirect_mask_to_views, equirect_to_views
 
 log = logging.getLogger(__name__)
 
@@ -100,7 +100,7 @@ def predict_views(ctx: RunContext, render_refs, view_ids: list[int]):
     with ctx.predict_lock:
         pred = ctx.predictor.predict(view_inputs(ctx, images, view_ids))
     pred.validate(len(view_ids))
-    return apply_masks(pred, masks)
+    return pred.with_masks(masks)
 
 
 # ---------------------------------------------------------------- predict

@@ -3,15 +3,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigor.blocks import Block
+from rigor.method.blocks import Block
 from rigor.io.store import ArtifactRef, make_key
-from rigor.loops import LoopJob, loop_jobs
+from rigor.method.loops.jobs import LoopJob, loop_jobs
 from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.recipe import (VERSIONS, cfg_json, chunks_of_views, load_prediction, load_views,
+from rigor.pipeline.units_front import (VERSIONS, cfg_json, chunks_of_views, load_prediction, load_views,
                                    predict_views, predictor_key_part)
-from rigor.retrieval import LoopCandidate, cyclic_candidates, single_view_candidates
-from rigor.verify import LoopVerification, verify_loop
+from rigor.method.loops.retrieval import LoopCandidate, cyclic_candidates, single_view_candidates
+from rigor.method.loops.verify import LoopVerification, verify_loop
 
 
 def describe_chunk(ctx: RunContext, c: int, render_ref: ArtifactRef) -> ArtifactRef:

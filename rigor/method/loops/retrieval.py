@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import logging
 from dataclasses import asdict, dataclass
-from typing import Iterator
 
 import numpy as np
 
 from rigor.config.stages import RetrievalConfig
+from rigor.core.descriptor_scores import (SHIFT_U, SHIFT_V, VIEWS, block_similarity, check_desc,
+                                          diagonal_means, pano_blocks)
 from rigor.errors import RigorError
 
 log = logging.getLogger(__name__)
 
-VIEWS = 4
-_V = np.arange(VIEWS)
-_SHIFT_U = (_V[None, :] + _V[:, None]) % VIEWS  # [q, v] -> u = (v + q) mod 4
 
 
 @dataclass(frozen=True)
@@ -61,39 +59,6 @@ class LoopCandidate:
                              str(d["mode"]))
 
 
-def _check_desc(desc: np.ndarray) -> np.ndarray:
-    desc = np.asarray(desc)
-    if desc.ndim != 3 or desc.shape[1] != VIEWS:
-        raise RigorError(f"cyclic retrieval needs descriptors of shape (P, 4, D), got {desc.shape}; "
-                         "describe all four views of every panorama")
-    return np.ascontiguousarray(desc, dtype=np.float32)
-
-
-def _block_similarity(desc: np.ndarray, t0: int, t1: int, s0: int, s1: int) -> np.ndarray:
-    """M for panoramas [t0, t1) x [s0, s1) from one GEMM: (bt, 4 v, bs, 4 u) float32 (a view, no copy)."""
-    A = desc[t0:t1].reshape(-1, desc.shape[2])
-    B = desc[s0:s1].reshape(-1, desc.shape[2])
-    return (A @ B.T).reshape(t1 - t0, VIEWS, s1 - s0, VIEWS)
-
-
-def _diagonal_means(M: np.ndarray) -> np.ndarray:
-    """Means of the four shift diagonals from strided slices: M (bt, 4, bs, 4) -> (bt, bs, 4 q).
-    Any non-finite entry on a diagonal makes its mean non-finite."""
-    out = np.empty((M.shape[0], M.shape[2], VIEWS), dtype=np.float32)
-    for q in range(VIEWS):
-        acc = M[:, 0, :, q].copy()
-        for v in range(1, VIEWS):
-            acc += M[:, v, :, (v + q) % VIEWS]
-        out[..., q] = acc * (1.0 / VIEWS)
-    return out
-
-
-def _block_diagonals(desc: np.ndarray, t0: int, t1: int, s0: int, s1: int) -> np.ndarray:
-    """Shift diagonals of panoramas [t0, t1) x [s0, s1): (bt, bs, 4 q, 4 v) float32, one GEMM."""
-    M = _block_similarity(desc, t0, t1, s0, s1).transpose(0, 2, 1, 3)  # [t, s, v, u]
-    return M[:, :, _V[None, :], _SHIFT_U]  # [t, s, q, v]
-
-
 def _best_shift(diag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """q* by the largest (mean, median) tuple. diag (..., 4 q, 4 v) -> (q*, mean, values) of the best row."""
     mean = diag.mean(axis=-1)
@@ -105,11 +70,6 @@ def _best_shift(diag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q, np.take_along_axis(mean, q[..., None], axis=-1)[..., 0], vals
 
 
-def _pano_blocks(start: int, stop: int, size: int) -> Iterator[tuple[int, int]]:
-    for a in range(start, stop, size):
-        yield a, min(a + size, stop)
-
-
 def cyclic_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
     """Capture-cyclic loop candidates (paper eq. 2), after capture-level NMS, best first.
 
@@ -117,19 +77,19 @@ def cyclic_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandid
     kept if the best diagonal's mean exceeds ``mean_threshold`` and at least ``min_support_views`` of its
     values reach ``min_view_score``. A pair with any non-finite similarity is skipped (fail closed).
     """
-    desc = _check_desc(desc)
+    desc = check_desc(desc)
     P = desc.shape[0]
     bp = max(1, cfg.block_rows // VIEWS)
     found: list[tuple] = []
-    for t0, t1 in _pano_blocks(0, P, bp):
-        for s0, s1 in _pano_blocks(t0 + cfg.min_gap_panoramas + 1, P, bp):
-            M = _block_similarity(desc, t0, t1, s0, s1)
+    for t0, t1 in pano_blocks(0, P, bp):
+        for s0, s1 in pano_blocks(t0 + cfg.min_gap_panoramas + 1, P, bp):
+            M = block_similarity(desc, t0, t1, s0, s1)
             # Cheap screen on the best diagonal mean (NaN fails it), then the exact test on survivors only.
-            best = _diagonal_means(M).max(axis=-1)
+            best = diagonal_means(M).max(axis=-1)
             gap = np.arange(s0, s1)[None, :] - np.arange(t0, t1)[:, None]
             ii, jj = np.nonzero((best > cfg.mean_threshold) & (gap > cfg.min_gap_panoramas))
             Ms = M[ii, :, jj, :]  # (n, 4 v, 4 u) survivors only
-            q, mean, vals = _best_shift(Ms[:, _V[None, :], _SHIFT_U])
+            q, mean, vals = _best_shift(Ms[:, SHIFT_V, SHIFT_U])
             ok = (np.isfinite(Ms).all(axis=(1, 2)) & (mean > cfg.mean_threshold)
                   & ((vals >= cfg.min_view_score).sum(axis=-1) >= cfg.min_support_views))
             found += [(t0 + int(i), s0 + int(j), int(qq), float(m), v)
@@ -167,7 +127,7 @@ def _topk_neighbours(desc: np.ndarray, k: int, rows: int) -> tuple[np.ndarray, n
     k = min(k, N - 1)
     idx = np.empty((N, k), dtype=np.int64)
     sim = np.empty((N, k), dtype=np.float32)
-    for r0, r1 in _pano_blocks(0, N, rows):
+    for r0, r1 in pano_blocks(0, N, rows):
         S = desc[r0:r1] @ desc.T
         S[~np.isfinite(S)] = -np.inf
         S[np.arange(r1 - r0), np.arange(r0, r1)] = -np.inf  # never the image itself
@@ -235,23 +195,3 @@ def retrieve(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
         d = np.asarray(desc)
         return single_view_candidates(d.reshape(-1, d.shape[-1]), cfg)
     return cyclic_candidates(desc, cfg)
-
-
-# --- retrieval ablation (paper §4.3, "Capture-level cyclic retrieval"): pair scores and AP -------------
-
-def pair_scores(desc: np.ndarray, mode: str, block_rows: int = 1024) -> np.ndarray:
-    """(P, P) float64 panorama-pair scores: "cyclic" = max over shifts of the diagonal mean, "single_view" =
-    max over the 16 view pairs. Non-finite similarities give NaN. Computed in blocks of ``block_rows`` views."""
-    if mode not in ("cyclic", "single_view"):
-        raise RigorError(f"pair_scores mode must be 'cyclic' or 'single_view', got {mode!r}")
-    desc = _check_desc(desc)
-    P = desc.shape[0]
-    out = np.empty((P, P))
-    bp = max(1, block_rows // VIEWS)
-    for t0, t1 in _pano_blocks(0, P, bp):
-        for s0, s1 in _pano_blocks(0, P, bp):
-            diag = _block_diagonals(desc, t0, t1, s0, s1)  # the 16 values of a pair, arranged by shift
-            score = diag.mean(axis=-1).max(axis=-1) if mode == "cyclic" else diag.max(axis=(-1, -2))
-            score[~np.isfinite(diag).all(axis=(-1, -2))] = np.nan
-            out[t0:t1, s0:s1] = score
-    return out

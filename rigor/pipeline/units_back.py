@@ -6,16 +6,16 @@ import tempfile
 
 import numpy as np
 
-from rigor.align import align_blocks
-from rigor.blocks import Block
-from rigor.fusion import StreamingFusion, owner_points
+from rigor.method.align import align_blocks
+from rigor.method.blocks import Block
+from rigor.method.fuse.fusion import StreamingFusion, owner_points
 from rigor.geometry.sim3 import Sim3
 from rigor.io.store import ArtifactRef, canonical_json, make_key
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.loops import read_verification
-from rigor.pipeline.recipe import VERSIONS, cfg_json, load_prediction
-from rigor.posegraph import LoopEdge, optimize_pose_graph
-from rigor.rig import repair_block
+from rigor.pipeline.units_loops import read_verification
+from rigor.pipeline.units_front import VERSIONS, cfg_json, load_prediction
+from rigor.method.graph import LoopEdge, optimize_pose_graph
+from rigor.method.repair.rig_fit import repair_block
 
 
 def align(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
@@ -99,11 +99,7 @@ def fuse(ctx: RunContext, blocks: list[Block], pred_refs, repair_ref: ArtifactRe
                 pts, cols = owner_points(p.depth, p.conf, p.K, rep[f"T_{b.index:04d}"], p.images, owned,
                                          G[b.index], b.index, ctx.cfg.fusion)
                 fusion.add(pts, cols)
-            ply = f"{tmp}/cloud.ply"
-            stats = fusion.finalize(ply, ctx.cfg.fusion)
-            from rigor.io.ply import read_ply
-
-            pts, cols = read_ply(ply)
+            pts, cols, stats = fusion.finalize(ctx.cfg.fusion)
         return ({"points": pts.astype(np.float32), "colors": cols.astype(np.uint8)},
                 {"stats": stats}, {"points": int(len(pts))})
 

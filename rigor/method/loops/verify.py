@@ -17,19 +17,18 @@ from typing import Sequence
 
 import numpy as np
 
-from rigor.align import block_correspondences
-from rigor.sim3_fit import AlignmentError, irls_sim3
-from rigor.backends.protocols import BlockPrediction
-from rigor.blocks import Block
+from rigor.method.align import block_correspondences
+from rigor.method.sim3_fit import AlignmentError, irls_sim3
+from rigor.core.prediction import BlockPrediction
+from rigor.method.blocks import Block
 from rigor.config import RigorConfig
-from rigor.cross_side import cross_side_check, even_indices
-from rigor.gate import gate_loop
+from rigor.method.loops.cross_side import cross_side_check, even_indices
+from rigor.method.loops.gate import gate_loop
 from rigor.geometry.camera import backproject_depth
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.views import N_VIEWS
-from rigor.loops import LoopJob
-from rigor.pipeline.arrays import slice_prediction
-from rigor.rig import RepairResult, repair_block
+from rigor.method.loops.jobs import LoopJob
+from rigor.method.repair.rig_fit import RepairResult, repair_block
 
 
 @dataclass(frozen=True)
@@ -131,7 +130,7 @@ def attachment_input(pred: BlockPrediction, view_ids: Sequence[int], rep: Repair
 def attach(side: BlockPrediction, side_range: tuple[int, int], block_pred: BlockPrediction, block: Block,
            cfg: RigorConfig):
     """Fit ``S_block_J`` from the side's points (frame J) to the block's points of the same global views,
-    with the sequential aligner's correspondences and estimator (one owner: rigor.align)."""
+    with the sequential aligner's correspondences and estimator (one owner: rigor.method.align)."""
     side_block = Block(-1, side_range[0], side_range[1], side_range[0], side_range[1])
     try:
         src, dst, w = block_correspondences(block_pred, block, side, side_block, cfg.align)
@@ -156,7 +155,7 @@ def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, p
     na = len(ids_a)
     raw, sides, accs = [], [], []
     for sl, ids in ((slice(0, na), ids_a), (slice(na, na + len(ids_b)), ids_b)):
-        side = slice_prediction(joint, sl)
+        side = joint.views(sl)
         rep = repair_block(side, ids, cfg.repair)
         raw.append(side)
         sides.append(attachment_input(side, ids, rep, cfg.repair.repair_loop_predictions, cfg))

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from rigor.io.ply import write_ply
-from rigor.outputs import loop_rows, panorama_poses, view_poses, write_csv, write_pose_files
-from rigor.pipeline.backend import read_transforms
+from rigor.pipeline.export.outputs import loop_rows, panorama_poses, view_poses, write_csv, write_pose_files
+from rigor.pipeline.units_back import read_transforms
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.loops import read_verification
-from rigor.pipeline.recipe import load_prediction
-from rigor.report import loop_graph_svg, trajectory_svg, write_report
+from rigor.pipeline.units_loops import read_verification
+from rigor.pipeline.units_front import load_prediction
+from rigor.pipeline.export.report import loop_graph_svg, trajectory_svg, write_report
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,1 @@
+"""The ``fuse`` stage: owner-point fusion (fusion.py) and occupancy cleanup (cleanup.py), paper §3.7."""
