@@ -85,12 +85,12 @@ def _rms_ratio_fit(src: np.ndarray, dst: np.ndarray, src_t: np.ndarray, dst_t: n
                    W: float) -> Sim3:
     """The ``rms_ratio`` fit of :func:`weighted_sim3` given the points both as (M, 3) rows and as (3, M)
     coordinate rows ``src_t``, ``dst_t`` (the element-wise work runs on the latter: numpy is slow on a
-    length-3 last axis). Same operations, in the same order, as the (M, 3) formulation (bit-identical)."""
+    length-3 last axis)."""
     wn = w / W
     mu_s, mu_d = wn @ src, wn @ dst
     xs, xd = src_t - mu_s[:, None], dst_t - mu_d[:, None]
-    var_s = float(wn @ _sq_norms(xs))
-    var_d = float(wn @ _sq_norms(xd))
+    var_s = float(wn @ (xs * xs).sum(axis=0))
+    var_d = float(wn @ (xd * xd).sum(axis=0))
     if not var_s > 0 or not var_d > 0:
         raise AlignmentError(f"weighted_sim3: degenerate point spread (var_src={var_s}, var_dst={var_d})")
     s = math.sqrt(var_d / var_s)
@@ -99,16 +99,6 @@ def _rms_ratio_fit(src: np.ndarray, dst: np.ndarray, src_t: np.ndarray, dst_t: n
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0])
     R = Vt.T @ D @ U.T
     return checked_sim3(Sim3(s, R, mu_d - s * R @ mu_s))
-
-
-def _sq_norms(x_t: np.ndarray) -> np.ndarray:
-    """Squared norms (M,) of the columns of (3, M) ``x_t``, summed in the order numpy's
-    ``einsum("ij,ij->i")`` uses for a length-3 axis ((x0² + x2²) + x1²), so results match it bit for bit."""
-    out = x_t[0] * x_t[0]
-    tmp = x_t[2] * x_t[2]
-    out += tmp
-    out += np.multiply(x_t[1], x_t[1], out=tmp)
-    return out
 
 
 def checked_sim3(S: Sim3) -> Sim3:
@@ -123,10 +113,7 @@ def _residuals(S: Sim3, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
     diff = (S.s * S.R) @ src_t
     np.subtract(dst_t, diff, out=diff)
     diff -= S.t[:, None]
-    np.multiply(diff, diff, out=diff)
-    r = diff[0] + diff[2]  # the order of _sq_norms
-    r += diff[1]
-    return np.sqrt(r, out=r)
+    return np.sqrt((diff * diff).sum(axis=0))
 
 
 def _huber_energy(r: np.ndarray, wn: np.ndarray, delta: float) -> float:
