@@ -12,8 +12,7 @@ import math
 from dataclasses import dataclass
 
 from rigor.errors import ConfigError
-
-VIEWS_PER_PANO = 4
+from rigor.geometry.views import N_VIEWS
 
 
 @dataclass(frozen=True)
@@ -36,13 +35,13 @@ class Block:
 
     @property
     def pano_range(self) -> range:
-        return range(self.start // VIEWS_PER_PANO, self.stop // VIEWS_PER_PANO)
+        return range(self.start // N_VIEWS, self.stop // N_VIEWS)
 
 
 def make_blocks(n_views: int, size_views: int = 32, overlap_views: int = 16) -> list[Block]:
     """Cut ``n_views`` (a multiple of 4) into overlapping blocks with canonical ownership."""
     for name, v in (("size_views", size_views), ("overlap_views", overlap_views), ("n_views", n_views)):
-        if v % VIEWS_PER_PANO:
+        if v % N_VIEWS:
             raise ConfigError(f"{name}={v} must be a multiple of 4 so that no panorama is split")
     if not 0 < overlap_views < size_views:
         raise ConfigError(f"overlap_views={overlap_views} must be in (0, size_views={size_views})")

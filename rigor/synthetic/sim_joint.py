@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rigor.config.simulator import SimulatorConfig
+from rigor.geometry.views import N_VIEWS
 from rigor.geometry.camera import backproject_depth
 from rigor.geometry.so3 import so3_exp
 from rigor.synthetic.sim_errors import heading_rad, rot_about
@@ -75,7 +76,7 @@ def hallucinate(T_first: np.ndarray, views_first: np.ndarray, T: np.ndarray, vie
     phi = rng.uniform(0.0, 2.0 * np.pi)
     target = T_first[mid, :3, 3] + r * np.array([np.cos(phi), np.sin(phi), 0.0])
     target[2] = T[0, 2, 3]  # keep the run's own height: a network keeps gravity and eye height
-    q = int(rng.integers(0, 4))
+    q = int(rng.integers(0, N_VIEWS))
     yaw = (heading_rad(T_first[mid, :3, :3], int(views_first[mid]), WORLD_UP)
            - heading_rad(T[0, :3, :3], int(views[0]), WORLD_UP)
            + q * np.pi / 2 + np.radians(rng.normal(0.0, cfg.false_loop_yaw_noise_deg)))

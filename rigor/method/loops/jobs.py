@@ -11,7 +11,8 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-from rigor.method.blocks import VIEWS_PER_PANO, Block, owner_of_view
+from rigor.geometry.views import N_VIEWS
+from rigor.method.blocks import Block, owner_of_view
 from rigor.config.stages import VerifyConfig
 from rigor.method.loops.retrieval import LoopCandidate
 
@@ -47,12 +48,12 @@ class LoopJob:
 def window_in_block(block: Block, pano: int, window_views: int) -> tuple[int, int]:
     """Views ``(start, stop)`` of ``window_views // 4`` whole panoramas centred on ``pano`` (for an even
     count one more panorama after it than before), clamped to the block; the whole block if it is smaller."""
-    n = max(1, window_views // VIEWS_PER_PANO)
-    first, last = block.start // VIEWS_PER_PANO, block.stop // VIEWS_PER_PANO  # panoramas [first, last)
+    n = max(1, window_views // N_VIEWS)
+    first, last = block.start // N_VIEWS, block.stop // N_VIEWS  # panoramas [first, last)
     if last - first <= n:
         return block.start, block.stop
     p0 = min(max(pano - (n - 1) // 2, first), last - n)
-    return p0 * VIEWS_PER_PANO, (p0 + n) * VIEWS_PER_PANO
+    return p0 * N_VIEWS, (p0 + n) * N_VIEWS
 
 
 def loop_jobs(cands: list[LoopCandidate], blocks: list[Block], cfg: VerifyConfig) -> list[LoopJob]:
