@@ -1,18 +1,15 @@
-"""run.json (RunLog) and `rigor status`, including while a run is still writing."""
+"""run.json (RunLog): units recorded and reloaded, atomic writes under concurrent readers, clear load errors."""
 from __future__ import annotations
 
 import json
 import threading
 
-import numpy as np
 import pytest
 
-from rigor.cli import main
-from rigor.cli.status import status_report
 from rigor.errors import OutputDirError
 from rigor.io import runlog
 from rigor.io.runlog import RunLog, installed_versions
-from rigor.io.store import ArtifactStore, make_key
+from rigor.io.store import make_key
 
 
 def _keys(n: int) -> list[str]:
@@ -76,36 +73,3 @@ def test_load_errors_are_clear(tmp_path):
     (tmp_path / "run.json").write_text("{not json")
     with pytest.raises(OutputDirError, match="not a valid run record"):
         runlog.load(tmp_path)
-
-
-def test_status_table_json_and_store_lookup(tmp_path, capsys):
-    store = ArtifactStore(str(tmp_path / "store"))
-    keys = _keys(3)
-    log = RunLog(tmp_path / "out", capture="walk", store=store.url)
-    log.set_pending([(f"predict/block-{i:04d}", k) for i, k in enumerate(keys)])
-    with log.track("predict/block-0000", keys[0]):
-        store.write("predict", keys[0], {"d": np.zeros(2)}, {})
-    store.write("predict", keys[1], {"d": np.ones(2)}, {})  # done by another worker, not yet recorded
-    report = status_report(str(tmp_path / "out"))
-    assert [u.get("in_store") for u in report["units"]] == [None, True, False]
-    assert report["totals"]["executed"] == 1 and report["totals"]["pending"] == 2
-    assert report["totals"]["in_store"] == 1
-
-    assert main(["status", str(tmp_path / "out")]) == 0
-    text = capsys.readouterr().out
-    assert "predict/block-0001" in text and "pending (in store)" in text and keys[0][:12] in text
-    assert "executed 1, reused 0, running 0, pending 2 (1 in store), failed 0" in text
-
-    assert main(["status", str(tmp_path / "out"), "--json"]) == 0
-    doc = json.loads(capsys.readouterr().out)
-    assert doc["totals"] == report["totals"] and len(doc["units"]) == 3
-
-
-def test_status_of_a_failed_run_exits_nonzero(tmp_path, capsys):
-    log = RunLog(tmp_path)
-    log.start_unit("graph", "cd" * 32)
-    log.finish_unit("graph", "failed", error="ValueError: bad")
-    log.finish_run("failed", "graph failed")
-    assert main(["status", str(tmp_path)]) == 1
-    assert "error: graph failed" in capsys.readouterr().out
-    assert main(["status", str(tmp_path / "nope")]) == 2

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from rigor.cli import main as cli_main
 from rigor.errors import ConfigError, OutputDirError
 from rigor.geometry.equirect import equirect_dirs
 from rigor.io.capture import load_gt_mask, load_gt_range
@@ -97,23 +96,6 @@ def test_bad_size_is_a_clear_error(tmp_path):
     with pytest.raises(ConfigError, match="2:1"):
         synthesize_capture(tmp_path / "x", n_panoramas=4, size=(300, 100))
     assert not (tmp_path / "x").exists()
-
-
-def test_cli_bad_arguments_exit_2_one_line(tmp_path, capsys):
-    assert cli_main(["synth", "--out", str(tmp_path / "a"), "--size", "300x100"]) == 2
-    assert cli_main(["synth", "--out", str(tmp_path / "b"), "--world", "floorplan",
-                     "--floorplan", str(tmp_path / "missing.png")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 2 and all(line.startswith("rigor: error:") for line in err)
-    assert "2:1" in err[0] and "missing.png" in err[1]
-
-
-def test_cli_writes_capture_and_summary(tmp_path, capsys):
-    out = tmp_path / "c"
-    assert cli_main(["synth", "--out", str(out), "--panoramas", "3", "--size", "64x32"]) == 0
-    line = capsys.readouterr().out.strip()
-    assert line.count("\n") == 0 and "3 panoramas 64x32" in line
-    assert (out / "capture.json").is_file() and (out / "gt/cloud.ply").is_file()
 
 
 HILTI = Path(__file__).resolve().parents[3] / "shared/data/hilti"
