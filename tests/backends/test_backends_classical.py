@@ -1,10 +1,12 @@
-"""The weight-free classical descriptor: shapes, normalisation, determinism, same place > other place."""
+"""The weight-free classical descriptor: shapes, normalisation, determinism, same place > other place, and its
+batched histograms equal to the per-image ones."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rigor.backends.classical import ClassicalDescriptor
+from rigor.backends.classical import (ClassicalDescriptor, _mod_pi, colour_grid, colour_grids, orientation_grid,
+                                      orientation_grids)
 from rigor.backends.protocols import Descriptor
 from rigor.config.backends import ClassicalDescriptorConfig
 from rigor.errors import BackendError
@@ -73,3 +75,30 @@ def test_same_place_beats_other_places_on_rendered_views(desc):
     assert same.mean() > 0.65 and same.min() >= 0.5, same
     others = [np.diag(z0 @ pano_desc(p).T).mean() for p in (first + 20, first + 45, first + 65)]
     assert max(others) < same.mean() - 0.1, (same, others)
+
+
+def test_batched_descriptor_histograms_equal_per_image_ones():
+    rng = np.random.default_rng(4)
+    gx, gy = rng.normal(size=(2, 3, 24, 24)).astype(np.float32)
+    gy[:, :4] = 0.0
+    gx[:, :2] = -1.0
+    raw = np.arctan2(gy, gx)
+    ang = _mod_pi(raw)
+    assert ang.dtype == np.float32 and ang.min() >= 0 and ang.max() < np.pi
+    np.testing.assert_allclose(ang, np.mod(raw, np.pi), atol=1e-6)
+    mag = np.sqrt(gx * gx + gy * gy)
+    fine, coarse = orientation_grids(mag, ang, (4, 2), 8)
+    im = rng.random((3, 24, 24, 3)).astype(np.float32)
+    col = colour_grids(im, 3, 4)
+    for i in range(3):
+        np.testing.assert_allclose(fine[i], orientation_grid(mag[i], ang[i], 4, 8), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(coarse[i], orientation_grid(mag[i], ang[i], 2, 8), rtol=1e-5, atol=1e-5)
+        np.testing.assert_allclose(col[i], colour_grid(im[i], 3, 4), rtol=1e-5, atol=1e-6)
+    single = orientation_grid(mag[0], ang[0], 4, 8)  # the per-image oracle (loop of the old code)
+    pos = ang[0] / np.pi * 8 - 0.5
+    lo = np.floor(pos)
+    cells = np.arange(24) * 4 // 24
+    cell = (cells[:, None] * 4 + cells[None, :]).astype(np.int64)
+    ref = np.bincount((cell * 8 + np.mod(lo, 8).astype(np.int64)).ravel(), (mag[0] * (1 - (pos - lo))).ravel(), 128)
+    ref += np.bincount((cell * 8 + np.mod(lo + 1, 8).astype(np.int64)).ravel(), (mag[0] * (pos - lo)).ravel(), 128)
+    np.testing.assert_allclose(single, ref, rtol=1e-5, atol=1e-5)

@@ -1,11 +1,10 @@
-"""Cyclic and single-view loop retrieval, pair scores and AP."""
+"""Cyclic and single-view loop retrieval (rigor.method.loops.retrieval): blocked search against brute force,
+shifts, gap, NMS, non-finite pairs, candidate JSON."""
 import numpy as np
 import pytest
 
 from rigor.config.stages import RetrievalConfig
 from rigor.errors import RigorError
-from rigor.eval.retrieval_ap import average_precision, recall_at_precision, retrieval_ap
-from rigor.core.descriptor_scores import pair_scores
 from rigor.method.loops.retrieval import LoopCandidate, capture_nms, cyclic_candidates, retrieve, single_view_candidates
 
 
@@ -127,43 +126,3 @@ def test_retrieve_dispatch_and_bad_shape():
     assert retrieve(desc, RetrievalConfig(mode="cyclic"))[0].pano_b == 100
     with pytest.raises(RigorError):
         cyclic_candidates(desc.reshape(-1, 64), RetrievalConfig())
-
-
-def test_pair_scores_closed_form():
-    desc = random_desc(6, D=16, seed=4)
-    cyc = pair_scores(desc, "cyclic", block_rows=16)
-    single = pair_scores(desc, "single_view", block_rows=16)
-    for t in range(6):
-        for s in range(6):
-            M = desc[t] @ desc[s].T
-            assert cyc[t, s] == pytest.approx(max(np.mean([M[v, (v + q) % 4] for v in range(4)]) for q in range(4)), abs=1e-6)
-            assert single[t, s] == pytest.approx(M.max(), abs=1e-6)
-    assert np.all(single >= cyc - 1e-6)
-
-
-def test_average_precision_and_recall_closed_form():
-    s = np.array([0.9, 0.8, 0.7, 0.6])
-    y = np.array([True, False, True, False])
-    assert average_precision(s, y) == pytest.approx((1 + 2 / 3) / 2)
-    assert recall_at_precision(s, y, 0.99) == pytest.approx(0.5)
-    assert average_precision(np.array([np.nan, 0.1]), np.array([False, True])) == 1.0
-    assert np.isnan(average_precision(s, np.zeros(4, bool)))
-
-
-def test_retrieval_ap_prefers_cyclic_under_aliasing():
-    P, D = 200, 64
-    rng = np.random.default_rng(5)
-    desc = random_desc(P, D)
-    pos = np.zeros((P, 3))
-    pos[:, 0] = np.arange(P) * 5.0  # a straight walk: no revisit except the ones we plant
-    for k in range(8):  # true revisits, all four views agree (noisy)
-        t, s = 5 + 10 * k, 110 + 10 * k
-        pos[s] = pos[t]
-        revisit(desc, t, s, q=k % 4, noise=0.1, seed=k)
-    for k in range(8):  # aliasing: one view is a near-copy of a view elsewhere
-        t, s = 10 + 10 * k, 115 + 10 * k
-        desc[s, 0] = unit(desc[t, 2] + 0.02 * rng.normal(size=D))
-    cyc = retrieval_ap(desc, pos, "cyclic")
-    single = retrieval_ap(desc, pos, "single_view")
-    assert cyc["n_pos"] == 8 and cyc["ap"] > 0.95
-    assert single["ap"] < cyc["ap"]

@@ -1,28 +1,14 @@
-"""The fast code paths of the back end: exact for integer work (index selection, voxel counts), within
+"""The fast code paths of the back end: exact for integer work (voxel counts, pixel selection), within
 floating-point tolerance of the plain formulations they replace (another CPU or BLAS gives other last bits)."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from rigor.method.sim3_fit import _residuals, weighted_sim3
-from rigor.backends.classical import _mod_pi, colour_grid, colour_grids, orientation_grid, orientation_grids
-from rigor.core.numerics import nth_true
-from rigor.method.fuse.cleanup import _OFFSETS, dense_table, occupied_voxels, voxel_grid, voxel_keys
 from rigor.config.stages import FusionConfig
-from rigor.method.fuse.fusion import block_rng, fusion_threshold, owner_points
 from rigor.geometry.sim3 import Sim3
-
-
-@pytest.mark.parametrize("shape,density", [((7,), 0.5), ((3, 5, 11), 0.05), ((4, 33, 50), 0.97)])
-def test_nth_true_equals_flatnonzero(shape, density):
-    rng = np.random.default_rng(0)
-    mask = rng.random(shape) < density
-    n = int(mask.sum())
-    ranks = np.sort(rng.integers(0, n, size=min(n, 300)))
-    assert np.array_equal(nth_true(mask, ranks), np.flatnonzero(mask)[ranks])
-    assert np.array_equal(nth_true(mask, np.arange(n)), np.flatnonzero(mask))
-    assert nth_true(mask, np.zeros(0, np.int64)).shape == (0,)
+from rigor.method.fuse.cleanup import _OFFSETS, dense_table, occupied_voxels, voxel_grid, voxel_keys
+from rigor.method.fuse.fusion import block_rng, fusion_threshold, owner_points
+from rigor.method.sim3_fit import _residuals, weighted_sim3
 
 
 def test_dense_and_sparse_neighbour_counts_match_brute_force():
@@ -104,30 +90,3 @@ def test_weighted_sim3_recovers_a_known_similarity_and_its_residuals():
     expected = np.linalg.norm(noisy - S.apply(src), axis=1)
     np.testing.assert_allclose(_residuals(S, np.ascontiguousarray(src.T), np.ascontiguousarray(noisy.T)), expected,
                                rtol=1e-12, atol=1e-14)
-
-
-def test_batched_descriptor_histograms_equal_per_image_ones():
-    rng = np.random.default_rng(4)
-    gx, gy = rng.normal(size=(2, 3, 24, 24)).astype(np.float32)
-    gy[:, :4] = 0.0
-    gx[:, :2] = -1.0
-    raw = np.arctan2(gy, gx)
-    ang = _mod_pi(raw)
-    assert ang.dtype == np.float32 and ang.min() >= 0 and ang.max() < np.pi
-    np.testing.assert_allclose(ang, np.mod(raw, np.pi), atol=1e-6)
-    mag = np.sqrt(gx * gx + gy * gy)
-    fine, coarse = orientation_grids(mag, ang, (4, 2), 8)
-    im = rng.random((3, 24, 24, 3)).astype(np.float32)
-    col = colour_grids(im, 3, 4)
-    for i in range(3):
-        np.testing.assert_allclose(fine[i], orientation_grid(mag[i], ang[i], 4, 8), rtol=1e-5, atol=1e-5)
-        np.testing.assert_allclose(coarse[i], orientation_grid(mag[i], ang[i], 2, 8), rtol=1e-5, atol=1e-5)
-        np.testing.assert_allclose(col[i], colour_grid(im[i], 3, 4), rtol=1e-5, atol=1e-6)
-    single = orientation_grid(mag[0], ang[0], 4, 8)  # the per-image oracle (loop of the old code)
-    pos = ang[0] / np.pi * 8 - 0.5
-    lo = np.floor(pos)
-    cells = np.arange(24) * 4 // 24
-    cell = (cells[:, None] * 4 + cells[None, :]).astype(np.int64)
-    ref = np.bincount((cell * 8 + np.mod(lo, 8).astype(np.int64)).ravel(), (mag[0] * (1 - (pos - lo))).ravel(), 128)
-    ref += np.bincount((cell * 8 + np.mod(lo + 1, 8).astype(np.int64)).ravel(), (mag[0] * (pos - lo)).ravel(), 128)
-    np.testing.assert_allclose(single, ref, rtol=1e-5, atol=1e-5)
