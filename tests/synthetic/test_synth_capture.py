@@ -6,6 +6,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import open3d as o3d
 import pytest
 from scipy.spatial import cKDTree
 
@@ -16,6 +17,7 @@ from rigor.io.ply import read_ply
 from rigor.io.readers import load_capture_json
 from rigor.io.tum import read_tum
 from rigor.synthetic.capture_writer import synthesize_capture
+from rigor.synthetic.people import people_mesh, person_vertices
 from rigor.synthetic.worlds import world_from_params
 
 SIZE = (256, 128)
@@ -79,10 +81,61 @@ def test_gt_range_backprojects_onto_gt_cloud(capture_dir):
     assert np.quantile(dist, 0.9) < 0.03
 
 
+ON_SURFACE_M = 0.01  # a sample of a surface lies within float32 precision of it: 1 cm is generous
+
+
+def _distance_to_mesh(points: np.ndarray, vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unsigned distance (M,) of points (M, 3) to the triangles (F, 3) of vertices (V, 3), metres."""
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(triangles.astype(np.uint32)))
+    return scene.compute_distance(o3d.core.Tensor(points.astype(np.float32))).numpy()
+
+
+def _on_people(points: np.ndarray, params: dict, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(near, on) bool (M,): ``near`` = within ON_SURFACE_M of a person's surface at one of ``times``; ``on`` =
+    near and farther than ON_SURFACE_M from every static surface (so feet on the floor or an arm swinging
+    through a pillar are near but not on, a sample of a body is on). The static surfaces are those of the
+    world rebuilt without its people, so people baked into the static mesh would count as people."""
+    world, static = world_from_params(params), world_from_params({**params, "people": []})
+    near = np.zeros(len(points), bool)
+    for t in times:
+        in_box = np.zeros(len(points), bool)
+        for person in world.people:  # cheap pre-selection: the person's bounding box
+            v = person_vertices(person, t)
+            in_box |= np.all((points > v.min(0) - ON_SURFACE_M) & (points < v.max(0) + ON_SURFACE_M), axis=1)
+        idx = np.flatnonzero(in_box & ~near)
+        if len(idx):
+            pv, pf, _ = people_mesh(world.people, t)
+            near[idx] = _distance_to_mesh(points[idx], pv, pf) < ON_SURFACE_M
+    on = near.copy()
+    if near.any():
+        on[near] = _distance_to_mesh(points[near], static.vertices, static.triangles) > ON_SURFACE_M
+    return near, on
+
+
+def _surface_samples(vertices: np.ndarray, triangles: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """n points (n, 3) uniformly on the surface of a triangle mesh."""
+    rng = np.random.default_rng(seed)
+    tri = vertices[triangles]
+    area = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    k = rng.choice(len(tri), n, p=area / area.sum())
+    u, v = rng.random((2, n))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    return tri[k, 0] + u[:, None] * (tri[k, 1] - tri[k, 0]) + v[:, None] * (tri[k, 2] - tri[k, 0])
+
+
 def test_people_are_masked_and_not_in_cloud(capture_dir):
     cap = load_capture_json(capture_dir)
     masked = sum(int(load_gt_mask(cap, i).sum()) for i in range(cap.n_panoramas))
     assert masked > 0  # two walkers on a small ring are seen at least once
+    params, times = cap.ground_truth.world, cap.timestamps()
+    cloud, _ = read_ply(capture_dir / cap.ground_truth.cloud)
+    near, on = _on_people(cloud, params, times)
+    assert near.any()  # the walkers stand on the cloud's floor: the check looks where they are
+    assert not on.any(), f"{on.sum()} GT cloud points lie on people, e.g. {cloud[on][:3]}"
+    body = _surface_samples(*people_mesh(world_from_params(params).people, times[3])[:2], n=2000, seed=0)
+    assert _on_people(body, params, times)[1].mean() > 0.8  # the check does see points on a person
 
 
 def test_refuses_to_overwrite_another_capture(capture_dir):
