@@ -5,7 +5,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from rigor.config.base import Section
+from rigor.config.base import Ordered, Section, ordered_fields
 from rigor.config.simulator import SimulatorConfig
 
 
@@ -55,6 +55,8 @@ class GroundedSamConfig(Section):
     detector_short_side_px: int = Field(800, ge=16, description="Grounding DINO input: shorter side resized to this")
     detector_max_side_px: int = Field(1333, ge=16, description="Grounding DINO input: longer side capped at this")
     device: str = Field("auto", description="auto | cpu | cuda")
+
+    _ordered = ordered_fields(Ordered("detector_short_side_px", "detector_max_side_px"))
 
 
 class MaskerConfig(Section):

@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
-from rigor.config.base import Section
+from rigor.config.base import Ordered, Section, ordered_fields
 
 # Preset values that differ from the "default" (paper-like) values given as the field defaults below.
 _GENTLE: dict[str, Any] = {
@@ -128,9 +128,8 @@ class SimulatorConfig(Section):
     def _check_ranges(self) -> "SimulatorConfig":
         if self.rig_p_one_outlier + self.rig_p_multi_outlier > 1:
             raise ValueError("rig_p_one_outlier + rig_p_multi_outlier must not exceed 1")
-        if self.nonmetric_scale_min > self.nonmetric_scale_max:
-            raise ValueError("nonmetric_scale_min must not exceed nonmetric_scale_max")
-        if self.outlier_rot_min_deg > self.outlier_rot_max_deg or \
-                self.outlier_offset_min_frac > self.outlier_offset_max_frac:
-            raise ValueError("outlier ranges need min <= max")
         return self
+
+    _ordered = ordered_fields(Ordered("nonmetric_scale_min", "nonmetric_scale_max"),
+                              Ordered("outlier_rot_min_deg", "outlier_rot_max_deg"),
+                              Ordered("outlier_offset_min_frac", "outlier_offset_max_frac"))

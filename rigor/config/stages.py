@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from rigor.config.base import Section
+from rigor.config.base import Ordered, Section, ordered_fields
 
 
 class RenderConfig(Section):
@@ -19,6 +19,8 @@ class BlocksConfig(Section):
     size_views: int = Field(32, ge=8, description="views per block (N); a multiple of 4")
     overlap_views: int = Field(16, ge=4, description="views shared by adjacent blocks (O); a multiple of 4")
 
+    _ordered = ordered_fields(Ordered("overlap_views", "size_views", strict=True))
+
 
 class AlignConfig(Section):
     conf_ratio: float = Field(0.1, ge=0, description="pixel used if conf > ratio * min(median conf) of both blocks")
@@ -29,6 +31,9 @@ class AlignConfig(Section):
         "rms_ratio", description="scale of the weighted similarity fit (see docs/method.md)")
     min_points: int = Field(100, ge=3, description="fewer valid shared pixels fall back to aligning the shared poses")
     max_points: int = Field(65536, ge=0, description="evenly spaced subsample of the valid shared pixels (0 = all)")
+
+    # A subsample smaller than min_points would make every point fit fall back to the shared poses.
+    _ordered = ordered_fields(Ordered("min_points", "max_points", unless_zero=True))
 
 
 class RepairConfig(Section):
@@ -78,6 +83,9 @@ class CrossSideConfig(Section):
     min_overlap: float = Field(0.35, ge=0, le=1, description="both overlap fractions must reach this")
     trim_quantile: float = Field(0.90, gt=0, le=1, description="mutual distances above this quantile are trimmed")
 
+    # A side holds at most max_points points and so at most max_points mutual pairs.
+    _ordered = ordered_fields(Ordered("min_points", "max_points"), Ordered("min_mutual", "max_points"))
+
 
 class VerifyConfig(Section):
     enabled: bool = Field(True, description="false accepts every candidate (the legacy baseline)")
@@ -93,6 +101,8 @@ class VerifyConfig(Section):
     attach_consistent_only: bool = Field(
         True, description="leave views the rig fit marks inconsistent and cannot repair out of the attachment "
         "(false = reference: every view)")
+
+    _ordered = ordered_fields(Ordered("scale_min", "scale_max"))
 
 
 class GraphConfig(Section):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
-from rigor.config.base import Section
+from rigor.config.base import Ordered, Section, ordered_fields
 from rigor.errors import RigorError
 
 
@@ -41,6 +41,9 @@ class IcpConfig(Section):
     max_translation_m: float = Field(2.0, gt=0, description="largest ICP displacement of the source centroid")
     max_rotation_deg: float = Field(12.0, gt=0, description="largest ICP rotation")
     scale_range: tuple[float, float] = Field((0.5, 2.0), description="allowed ICP scale interval")
+
+    # A stage sees at most max_points pairs, so min_pairs above it would stop every stage.
+    _ordered = ordered_fields(Ordered("min_pairs", "max_points"), Ordered("scale_range[0]", "scale_range[1]"))
 
 
 class RoiConfig(Section):
