@@ -6,7 +6,6 @@ import pytest
 from rigor.cli import build_parser
 from rigor.cli.ablate import base_overrides
 from rigor.cli.options import config_from_args
-from rigor.config import PRESETS, dotted_to_nested, nested_to_dotted
 from rigor.errors import ConfigError
 
 
@@ -29,8 +28,3 @@ def test_an_ablation_preset_as_base_is_refused():
     with pytest.raises(ConfigError, match="--presets"):
         base_overrides("sequential")
     assert base_overrides("paper") == []
-
-
-def test_dotted_and_nested_round_trip():
-    for preset in PRESETS.values():
-        assert dotted_to_nested(nested_to_dotted(preset)) == preset

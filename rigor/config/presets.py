@@ -1,0 +1,27 @@
+"""The named presets: each is a nested dict of overrides on the defaults (= ``paper``), laid under the YAML
+file and the ``--set`` overrides by :func:`rigor.config.load_config`. Kept as overrides, not as finished
+configs, so what lies on top still composes field by field (e.g. ``predictor.simulated.noise`` refills the
+error fields a preset did not set). The validated configs are ``rigor.config.PRESET_CONFIGS``."""
+from __future__ import annotations
+
+from typing import Any
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "fast": {"render": {"width_px": 384, "height_px": 256},
+             "predictor": {"simulated": {"process_width_px": 252, "process_height_px": 168}}},
+    "sequential": {"retrieval": {"mode": "none"}, "repair": {"action": "detect", "repair_loop_predictions": False}},
+    "legacy": {"retrieval": {"mode": "single_view"}, "verify": {"enabled": False},
+               "repair": {"action": "detect", "repair_loop_predictions": False}},
+    "no-repair": {"repair": {"action": "detect", "repair_loop_predictions": False}},
+}
+
+# One line per preset for the CLI and docs/configuration.md (the paper's names in docs/method.md).
+PRESET_SUMMARIES: dict[str, str] = {
+    "paper": "RIGOR with the paper's settings (every default)",
+    "fast": "smaller views and maps for quick demos on 2 cores; the method is unchanged",
+    "sequential": "DA3-Sequential: no loops, no repair (the reference's unrepaired chunk caches)",
+    "legacy": "DA3-Legacy: single-view retrieval, every candidate accepted, no repair",
+    "no-repair": "RIGOR without rig repair (paper Table 3): accepted rig corrections update neither the blocks "
+                 "nor the joint loop predictions; everything else as paper",
+}
