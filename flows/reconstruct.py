@@ -15,7 +15,7 @@ from prefect import flow, task  # noqa: E402
 from prefect.cache_policies import NO_CACHE  # noqa: E402
 from prefect.task_runners import ThreadPoolTaskRunner  # noqa: E402
 
-from rigor.config import RigorConfig, load_config  # noqa: E402
+from rigor.config import RigorConfig, preset_config  # noqa: E402
 from rigor.errors import RigorError  # noqa: E402
 from rigor.pipeline.prepare import prepare_run  # noqa: E402
 from rigor.pipeline.run import run_recipe  # noqa: E402
@@ -48,17 +48,17 @@ def prefect_mapper(ctx):
     return run
 
 
-def effective_config(config: dict | None, preset: str) -> RigorConfig:
-    if config is None:
-        return load_config(preset)
-    return RigorConfig.model_validate(config)
-
-
+# ``config`` is typed RigorConfig: Prefect validates flow parameters with pydantic, so an in-process caller's
+# RigorConfig arrives as the same object (no dict round trip), and a deployment's or manifest's JSON mapping
+# (deploy/prefect.yaml: ``config: {}``) is validated into one before the run starts, against the JSON
+# schema Prefect derives from the model. A mapping is taken as it is: its missing fields are the defaults
+# (= paper); ``preset`` applies only when ``config`` is None.
 @flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS), log_prints=True)
-def reconstruct_sequence(capture: str, out: str, config: dict | None = None, store: str | None = None,
+def reconstruct_sequence(capture: str, out: str, config: RigorConfig | None = None, store: str | None = None,
                          preset: str = "paper", force: bool = False) -> dict:
-    """Reconstruct one capture into ``out``; ``config`` is a full RigorConfig dict (else ``preset``)."""
-    ctx = prepare_run(capture, out, effective_config(config, preset), store, force)
+    """Reconstruct one capture into ``out`` with ``config`` (else the named ``preset``)."""
+    cfg = config if config is not None else preset_config(preset)
+    ctx = prepare_run(capture, out, cfg, store, force)
     result = run_recipe(ctx, prefect_mapper(ctx))
     return {"out": str(Path(out).resolve()), **result}
 

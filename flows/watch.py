@@ -22,6 +22,7 @@ from fsspec.implementations.local import LocalFileSystem
 from prefect import flow, get_run_logger
 from prefect.exceptions import MissingContextError
 
+from rigor.config import RigorConfig
 from rigor.io.store_lock import LockTimeoutError, local_lock
 
 IMAGE_EXT = {".jpg", ".jpeg", ".png", ".tif", ".tiff", ".webp"}
@@ -106,7 +107,7 @@ def _local_copy(fs: fsspec.AbstractFileSystem, cap: dict, digest: str, out_root:
     return str(dest / cap["path"].rsplit("/", 1)[-1])
 
 
-def _process(cap: dict, digest: str, fs, out_root: Path, config: dict | None, store: str) -> str:
+def _process(cap: dict, digest: str, fs, out_root: Path, config: RigorConfig | None, store: str) -> str:
     from flows.reconstruct import reconstruct_sequence  # lazy: the drop flow imports nothing heavy
 
     out = out_root / f"{cap['name']}-{digest[:8]}"
@@ -116,7 +117,7 @@ def _process(cap: dict, digest: str, fs, out_root: Path, config: dict | None, st
 
 
 @flow(name="watch-drop-folder")
-def watch_drop_folder(drop: str, out_root: str, config: dict | None = None, store: str | None = None,
+def watch_drop_folder(drop: str, out_root: str, config: RigorConfig | None = None, store: str | None = None,
                       settle_s: float = 30.0) -> list[str]:
     """Reconstruct each new capture in ``drop`` once; return the output dirs finished in this scan."""
     log = _logger()

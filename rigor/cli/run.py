@@ -26,7 +26,7 @@ def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_
         return run_recipe(ctx)
     from flows.reconstruct import reconstruct_sequence
 
-    return reconstruct_sequence(capture, out, cfg.model_dump(mode="json"), store, force=force)
+    return reconstruct_sequence(capture, out, cfg, store, force=force)  # the model itself (flows/reconstruct.py)
 
 
 def run(args) -> int:
