@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rigor.core.records import JsonRecord
 from rigor.eval.association import Association
 from rigor.eval.config import EvalError, TrajectoryConfig
 from rigor.geometry.sim3 import Sim3, umeyama
@@ -17,17 +18,12 @@ def _rmse(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(e * e, axis=1)))) if len(e) else math.nan
 
 
-def _num(x: float) -> float | None:
-    """JSON number: NaN/inf become null."""
-    return float(x) if math.isfinite(x) else None
-
-
 @dataclass(frozen=True)
-class TrajectoryMetrics:
+class TrajectoryMetrics(JsonRecord):
     """ATE/RPE of one associated trajectory.
 
     ``S_gt_est_se3`` rigid fit (s = 1), ``S_gt_est_sim3`` similarity fit, both mapping the estimate into the GT
-    frame; RMSEs in metres; ``rpe10_rmse_m`` NaN when no pair spans the horizon.
+    frame; RMSEs in metres; ``rpe10_rmse_m`` NaN when no pair spans the horizon (null in JSON).
     """
 
     ate_rmse_m: float
@@ -40,13 +36,6 @@ class TrajectoryMetrics:
     n_eligible: int
     S_gt_est_se3: Sim3
     S_gt_est_sim3: Sim3
-
-    def to_json(self) -> dict:
-        return {"ate_rmse_m": _num(self.ate_rmse_m), "ate_sim3_rmse_m": _num(self.ate_sim3_rmse_m),
-                "scale": _num(self.scale), "rpe10_rmse_m": _num(self.rpe10_rmse_m),
-                "n_rpe_pairs": self.n_rpe_pairs, "coverage": _num(self.coverage),
-                "n_matched": self.n_matched, "n_eligible": self.n_eligible,
-                "S_gt_est_se3": self.S_gt_est_se3.to_json(), "S_gt_est_sim3": self.S_gt_est_sim3.to_json()}
 
 
 def rpe_pairs(times_s: np.ndarray, horizon_s: float = 10.0, tolerance_s: float = 0.05) -> tuple[np.ndarray, np.ndarray]:

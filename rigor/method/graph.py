@@ -24,6 +24,7 @@ import numpy as np
 from gtsam.symbol_shorthand import X
 
 from rigor.config.stages import GraphConfig
+from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3, rotation_angle_deg
@@ -63,7 +64,7 @@ class LoopEdge:
 
 
 @dataclass(frozen=True)
-class GraphResult:
+class GraphResult(JsonRecord):
     """Optimised ``G`` (list of K Sim3, block -> world, G[0] = I), LM iterations (0 = not optimised), the
     graph error (gtsam's 0.5 Σ whitened squared residuals) before/after, per-edge residual diagnostics."""
 
@@ -72,11 +73,6 @@ class GraphResult:
     error_before: float
     error_after: float
     edge_residuals: list[dict]
-
-    def to_json(self) -> dict:
-        return {"G": [g.to_json() for g in self.G], "iterations": self.iterations,
-                "error_before": self.error_before, "error_after": self.error_after,
-                "edge_residuals": self.edge_residuals}
 
 
 def chain(sequential: list[Sim3]) -> list[Sim3]:

@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 
 from rigor.config.stages import AlignConfig
+from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3, umeyama
 from rigor.geometry.so3 import rotation_angle_deg
@@ -27,10 +28,10 @@ class AlignmentError(RigorError):
 
 
 @dataclass(frozen=True)
-class AlignResult:
+class AlignResult(JsonRecord):
     """Outcome of aligning two blocks. ``S`` maps the source (next block) frame into the target
     (previous block) frame; ``mean_error_m`` is the plain mean residual ``|dst - S src|`` over the used
-    points (block units, about metres), NaN where nothing was measured."""
+    points (block units, about metres), NaN where nothing was measured (null in JSON)."""
 
     S: Sim3
     mean_error_m: float
@@ -39,12 +40,6 @@ class AlignResult:
     method: Literal["points", "poses", "identity"]
     ok: bool
     reason: str
-
-    def to_json(self) -> dict:
-        err = self.mean_error_m if math.isfinite(self.mean_error_m) else None
-        return {"S": self.S.to_json(), "mean_error_m": err, "n_points": int(self.n_points),
-                "iterations": int(self.iterations), "method": self.method, "ok": bool(self.ok),
-                "reason": self.reason}
 
 
 def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,

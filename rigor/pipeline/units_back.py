@@ -101,6 +101,6 @@ def fuse(ctx: RunContext, blocks: list[Block], pred_refs, repair_ref: ArtifactRe
                 fusion.add(pts, cols)
             pts, cols, stats = fusion.finalize(ctx.cfg.fusion)
         return ({"points": pts.astype(np.float32), "colors": cols.astype(np.uint8)},
-                {"stats": stats}, {"points": int(len(pts))})
+                {"stats": stats.to_json()}, {"points": int(len(pts))})
 
     return ctx.unit("fuse", "fuse", "cloud", key, compute)

@@ -1,4 +1,6 @@
 """Owner-point fusion, seeded sampling, occupancy cleanup and streaming finalize."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -97,7 +99,7 @@ def test_26_neighbourhood_rule_by_hand():
     keep = occupancy_cleanup(np.array(pts), None, cfg)
     assert keep.tolist() == [True, True, True, True, False, False, False, False, False, False, False, False]
     keep18, stats = occupancy_cleanup_with_stats(np.array(pts), None, FusionConfig(cleanup_min_neighbors=2))
-    assert keep18[5:9].all() and stats["voxels_input"] == 7 and stats["n_kept"] == int(keep18.sum())
+    assert keep18[5:9].all() and stats.voxels_input == 7 and stats.n_kept == int(keep18.sum())
 
 
 def test_streaming_fusion_writes_the_cleaned_cloud(tmp_path):
@@ -109,7 +111,7 @@ def test_streaming_fusion_writes_the_cleaned_cloud(tmp_path):
         sf.add(p, rng.integers(0, 255, p.shape, dtype=np.uint8))
     sf.add(np.array([[9.0, 9.0, 9.0]], np.float32), np.zeros((1, 3), np.uint8))
     pts, cols, stats = sf.finalize(cfg)
-    assert stats["n_input"] == 6001 and stats["n_kept"] == 6000 == len(pts) and stats["n_blocks"] == 4
+    assert stats.n_input == 6001 and stats.n_kept == 6000 == len(pts) and stats.n_blocks == 4
     np.testing.assert_allclose(np.sort(pts[:, 0]), np.sort(np.concatenate(chunks)[:, 0]), atol=1e-7)
     assert cols.dtype == np.uint8 and not (tmp_path / "tmp" / "points.raw").exists()
 
@@ -129,4 +131,4 @@ def test_streaming_in_chunks_equals_in_memory_cleanup(tmp_path, monkeypatch):
     keep, ref = occupancy_cleanup_with_stats(pts, cols, cfg)
     np.testing.assert_array_equal(got.astype(np.float32), pts[keep])
     np.testing.assert_array_equal(got_cols, cols[keep])
-    assert {k: stats[k] for k in ref} == ref
+    assert stats.n_blocks == 4 and replace(stats, n_blocks=None) == ref

@@ -43,7 +43,6 @@ def test_sides_and_same_block_drop():
     assert j.block_a == owner_of_view(BLOCKS, 4 * 150 + 3) and j.block_b == owner_of_view(BLOCKS, 4 * 5 + 1)
     assert j.range_a[0] <= 4 * 150 < j.range_a[1] and j.range_b[0] <= 4 * 5 < j.range_b[1]
     assert j.view_ids[:20] == list(range(*j.range_a)) and len(j.view_ids) == 40
-    assert j.to_json()["block_a"] == j.block_a.index
 
 
 def test_best_score_kept_per_block_pair_not_the_largest_index():

@@ -9,9 +9,12 @@ up in a dense per-voxel byte table when the grid is small enough (:func:`dense_t
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from rigor.config.stages import FusionConfig
+from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 
 _OFFSETS = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), -1).reshape(-1, 3)
@@ -129,8 +132,8 @@ def occupancy_cleanup(points: np.ndarray, colors: np.ndarray | None, cfg: Fusion
 
 
 def occupancy_cleanup_with_stats(points: np.ndarray, colors: np.ndarray | None,
-                                 cfg: FusionConfig) -> tuple[np.ndarray, dict]:
-    """:func:`occupancy_cleanup` plus JSON stats (:func:`cleanup_stats`)."""
+                                 cfg: FusionConfig) -> tuple[np.ndarray, FusionStats]:
+    """:func:`occupancy_cleanup` plus its :class:`FusionStats`."""
     points = np.asarray(points)
     if points.ndim != 2 or points.shape[1] != 3:
         raise RigorError(f"cleanup needs (N, 3) points, got {points.shape}")
@@ -150,14 +153,33 @@ def occupancy_cleanup_with_stats(points: np.ndarray, colors: np.ndarray | None,
     return keep, cleanup_stats(len(points), kept, len(occ), int(ok.sum()), cfg)
 
 
-def cleanup_stats(n_input: int, kept: np.ndarray, voxels_input: int, voxels_kept: int, cfg: FusionConfig) -> dict:
-    """Input/kept/removed counts, occupied voxels before/after, bounds of the kept points (JSON)."""
+@dataclass(frozen=True)
+class FusionStats(JsonRecord):
+    """Counts of one cleanup: input/kept/removed points, occupied voxels before/after, the rule's parameters
+    (``voxel_m`` metres), the kept points' bounds (world metres; None when nothing is kept) and, for a
+    fused cloud, the number of blocks that contributed (None for a cleanup on its own)."""
+
+    n_input: int
+    n_kept: int
+    n_removed: int
+    voxels_input: int
+    voxels_kept: int
+    voxel_m: float
+    min_points: int
+    min_neighbors: int
+    bounds_min: tuple[float, float, float] | None
+    bounds_max: tuple[float, float, float] | None
+    n_blocks: int | None = None
+
+
+def cleanup_stats(n_input: int, kept: np.ndarray, voxels_input: int, voxels_kept: int,
+                  cfg: FusionConfig) -> FusionStats:
+    """The :class:`FusionStats` of a cleanup of ``n_input`` points that kept ``kept`` (M, 3)."""
     n_kept = int(len(kept))
-    return {"n_input": int(n_input), "n_kept": n_kept, "n_removed": int(n_input) - n_kept,
-            "voxels_input": int(voxels_input), "voxels_kept": int(voxels_kept), "voxel_m": cfg.cleanup_voxel_m,
-            "min_points": cfg.cleanup_min_points, "min_neighbors": cfg.cleanup_min_neighbors,
-            "bounds_min": column_min(kept).astype(float).tolist() if n_kept else None,
-            "bounds_max": column_max(kept).astype(float).tolist() if n_kept else None}
+    return FusionStats(int(n_input), n_kept, int(n_input) - n_kept, int(voxels_input), int(voxels_kept),
+                       cfg.cleanup_voxel_m, cfg.cleanup_min_points, cfg.cleanup_min_neighbors,
+                       tuple(column_min(kept).astype(float).tolist()) if n_kept else None,
+                       tuple(column_max(kept).astype(float).tolist()) if n_kept else None)
 
 
 def column_min(points: np.ndarray) -> np.ndarray:

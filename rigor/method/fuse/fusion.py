@@ -14,6 +14,7 @@ pass, memory proportional to the output cloud) and returns the kept points; the 
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,9 +24,9 @@ from rigor.core.numerics import nth_true, unravel_3d
 from rigor.errors import PredictionError, RigorError
 from rigor.geometry.sim3 import Sim3
 from rigor.method.blocks import Block
-from rigor.method.fuse.cleanup import (CHUNK_POINTS, cleanup_stats, column_max, column_min, dense_table,
-                                       finite_rows, keep_from_keys, kept_table, occupied_voxels, voxel_grid,
-                                       voxel_keys_xyz)
+from rigor.method.fuse.cleanup import (CHUNK_POINTS, FusionStats, cleanup_stats, column_max, column_min,
+                                       dense_table, finite_rows, keep_from_keys, kept_table, occupied_voxels,
+                                       voxel_grid, voxel_keys_xyz)
 
 log = logging.getLogger(__name__)
 
@@ -188,9 +189,9 @@ class StreamingFusion:
         occ, ok = occupied_voxels(sorted_keys, dims, cfg, table)
         return keys, finite, occ, ok, table
 
-    def finalize(self, cfg: FusionConfig) -> tuple[np.ndarray, np.ndarray, dict]:
+    def finalize(self, cfg: FusionConfig) -> tuple[np.ndarray, np.ndarray, FusionStats]:
         """Occupancy cleanup over all added points. Returns the kept points (M, 3) float32 in the world
-        frame, their colours (M, 3) uint8 and the cleanup stats (JSON dict) plus ``n_blocks``."""
+        frame, their colours (M, 3) uint8 and the cleanup's :class:`FusionStats` (with ``n_blocks``)."""
         n = self.n_points
         keys, finite, occ, ok, table = self._voxelise(cfg)
         keep = finite.copy()
@@ -209,8 +210,7 @@ class StreamingFusion:
                 for i, name in enumerate(names):  # field by field: much faster than rec[m] on 15-byte records
                     out[at:at + k, i] = rec[name][m]
             at += k
-        stats = cleanup_stats(n, pts, len(occ), int(ok.sum()), cfg)
-        stats["n_blocks"] = self.n_blocks
-        log.info("fusion: %d blocks, %d points -> %d after cleanup", self.n_blocks, n, stats["n_kept"])
+        stats = replace(cleanup_stats(n, pts, len(occ), int(ok.sum()), cfg), n_blocks=self.n_blocks)
+        log.info("fusion: %d blocks, %d points -> %d after cleanup", self.n_blocks, n, stats.n_kept)
         self.raw_path.unlink(missing_ok=True)
         return pts, cols, stats

@@ -9,18 +9,20 @@ Distances are in the joint frame's units (about metres for a metric predictor).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from rigor.config.stages import CrossSideConfig
+from rigor.core.records import JsonRecord
 
 
 @dataclass(frozen=True)
-class CrossSideResult:
+class CrossSideResult(JsonRecord):
     """Diagnostics of the cross-side check; ``status`` "ok", "insufficient_points" or "not_run".
-    Float fields are NaN when not computed; ``to_json`` writes them as null, in this field order."""
+    Float fields are NaN when not computed; ``to_json`` writes them as null, in this field order
+    (rigor.core.records)."""
 
     status: str
     n_candidates_a: int = 0
@@ -39,22 +41,6 @@ class CrossSideResult:
     @staticmethod
     def not_run() -> "CrossSideResult":
         return CrossSideResult("not_run")
-
-    def to_json(self) -> dict:
-        out = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            out[f.name] = None if isinstance(v, float) and not math.isfinite(v) else v
-        return out
-
-    @staticmethod
-    def from_json(d: dict) -> "CrossSideResult":
-        kw = {}
-        for f in fields(CrossSideResult):
-            if f.name in d:
-                v = d[f.name]
-                kw[f.name] = math.nan if v is None else (float(v) if f.type == "float" else v)
-        return CrossSideResult(**kw)
 
 
 def even_indices(n: int, limit: int) -> np.ndarray:

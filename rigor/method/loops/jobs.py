@@ -39,10 +39,6 @@ class LoopJob:
         """The joint context's global view ids: window a then window b."""
         return list(range(*self.range_a)) + list(range(*self.range_b))
 
-    def to_json(self) -> dict:
-        return {"candidate": self.candidate.to_json(), "block_a": self.block_a.index,
-                "block_b": self.block_b.index, "range_a": list(self.range_a), "range_b": list(self.range_b)}
-
 
 def window_in_block(block: Block, pano: int, window_views: int) -> tuple[int, int]:
     """Views ``(start, stop)`` of ``window_views // 4`` whole panoramas centred on ``pano`` (for an even

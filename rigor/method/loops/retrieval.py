@@ -10,21 +10,21 @@ Memory: the cyclic search never forms the (4P, 4P) similarity matrix. It walks p
 from __future__ import annotations
 
 import logging
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from rigor.config.stages import RetrievalConfig
 from rigor.core.descriptor_scores import (SHIFT_U, SHIFT_V, VIEWS, block_similarity, check_desc,
                                           diagonal_means, pano_blocks)
+from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 
 log = logging.getLogger(__name__)
 
 
-
 @dataclass(frozen=True)
-class LoopCandidate:
+class LoopCandidate(JsonRecord):
     """A retrieved panorama pair. ``pano_a`` < ``pano_b`` (earlier, later); ``view_a``/``view_b`` are the
     representative views (global ids ``4 pano + view``); ``shift`` the cyclic shift q* (single-view mode:
     ``(view_b - view_a) mod 4``); ``score`` the diagonal mean (single-view: the image similarity);
@@ -46,17 +46,6 @@ class LoopCandidate:
     @property
     def global_view_b(self) -> int:
         return VIEWS * self.pano_b + self.view_b
-
-    def to_json(self) -> dict:
-        d = asdict(self)
-        d["view_scores"] = [float(x) for x in self.view_scores]
-        return d
-
-    @staticmethod
-    def from_json(d: dict) -> "LoopCandidate":
-        return LoopCandidate(int(d["pano_a"]), int(d["pano_b"]), int(d["view_a"]), int(d["view_b"]),
-                             int(d["shift"]), float(d["score"]), tuple(float(x) for x in d["view_scores"]),
-                             str(d["mode"]))
 
 
 def _best_shift(diag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -20,6 +20,7 @@ import numpy as np
 from rigor.method.align import block_correspondences
 from rigor.method.sim3_fit import AlignmentError, irls_sim3
 from rigor.core.prediction import BlockPrediction
+from rigor.core.records import JsonRecord, null_as
 from rigor.method.blocks import Block
 from rigor.config import RigorConfig
 from rigor.method.loops.cross_side import cross_side_check, even_indices
@@ -32,42 +33,21 @@ from rigor.method.repair.rig_fit import RepairResult, repair_block
 
 
 @dataclass(frozen=True)
-class LoopVerification:
-    """Outcome of one candidate: the measurement ``Z`` (block a -> block b) and every diagnostic."""
+class LoopVerification(JsonRecord):
+    """Outcome of one candidate: the measurement ``Z`` (block a -> block b) and every diagnostic. In JSON a
+    failed attachment's infinite error (read back as inf) and NaN scale or acceptance become null."""
 
     block_a: int
     block_b: int
     accepted: bool
     reasons: tuple[str, ...]
     Z: Sim3 | None
-    err_a_m: float
-    err_b_m: float
+    err_a_m: float = field(metadata=null_as(math.inf))
+    err_b_m: float = field(metadata=null_as(math.inf))
     scale: float
     rig_acceptance_a: float
     rig_acceptance_b: float
     cross_side: dict = field(default_factory=dict)
-
-    def to_json(self) -> dict:
-        """Plain JSON: a failed attachment's infinite error and NaN scale become null."""
-        return {"block_a": self.block_a, "block_b": self.block_b, "accepted": self.accepted,
-                "reasons": list(self.reasons), "Z": None if self.Z is None else self.Z.to_json(),
-                "err_a_m": _finite_or_none(self.err_a_m), "err_b_m": _finite_or_none(self.err_b_m),
-                "scale": _finite_or_none(self.scale), "rig_acceptance_a": _finite_or_none(self.rig_acceptance_a),
-                "rig_acceptance_b": _finite_or_none(self.rig_acceptance_b), "cross_side": self.cross_side}
-
-    @staticmethod
-    def from_json(d: dict) -> "LoopVerification":
-        def num(x, missing: float) -> float:
-            return missing if x is None else float(x)
-        return LoopVerification(d["block_a"], d["block_b"], d["accepted"], tuple(d["reasons"]),
-                                None if d["Z"] is None else Sim3.from_json(d["Z"]), num(d["err_a_m"], math.inf),
-                                num(d["err_b_m"], math.inf), num(d["scale"], math.nan),
-                                num(d["rig_acceptance_a"], math.nan), num(d["rig_acceptance_b"], math.nan),
-                                d["cross_side"])
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def world_points(pred: BlockPrediction, T: np.ndarray) -> np.ndarray:

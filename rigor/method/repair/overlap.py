@@ -16,6 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rigor.config.stages import RepairConfig
+from rigor.core.records import JsonRecord
 from rigor.geometry.views import N_VIEWS, view_rotations
 
 # Views sorted by yaw (0, 90, 180, 270) and their cyclically adjacent pairs.
@@ -23,8 +24,8 @@ ADJACENT_PAIRS = tuple((v, (v + 1) % N_VIEWS) for v in range(N_VIEWS))
 
 
 @dataclass(frozen=True)
-class OverlapCheck:
-    """Matched-ray distances under the raw and the proposed poses (normalised, unitless)."""
+class OverlapCheck(JsonRecord):
+    """Matched-ray distances under the raw and the proposed poses (normalised, unitless; NaN -> null)."""
 
     n_matches: int
     median_raw: float
@@ -32,13 +33,6 @@ class OverlapCheck:
     p90_raw: float
     p90_repaired: float
     accepted: bool
-
-    def to_json(self) -> dict:
-        def num(x: float):
-            return float(x) if math.isfinite(x) else None
-        return {"n_matches": int(self.n_matches), "median_raw": num(self.median_raw),
-                "median_repaired": num(self.median_repaired), "p90_raw": num(self.p90_raw),
-                "p90_repaired": num(self.p90_repaired), "accepted": bool(self.accepted)}
 
 
 def _samples(depth: np.ndarray, conf: np.ndarray, K: np.ndarray, Q: np.ndarray, cfg: RepairConfig):
