@@ -29,6 +29,11 @@ from rigor.method.sim3_fit import AlignmentError, AlignResult, checked_sim3, irl
 
 log = logging.getLogger(__name__)
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here.
+VERSION = "1"
+CONFIG_SECTIONS = ("align",)
+
 MEDIAN_SAMPLES = 1 << 18  # evenly spaced confidences used for the threshold's medians
 MIN_POSE_SPREAD = 1e-9  # camera centres closer than this (block units) carry no scale information
 

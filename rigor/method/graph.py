@@ -31,6 +31,11 @@ from rigor.geometry.so3 import proj_so3, rotation_angle_deg
 
 log = logging.getLogger(__name__)
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here.
+VERSION = "1"
+CONFIG_SECTIONS = ("graph",)
+
 _GAUGE_SIGMA = 1e-6
 _FREE_SIGMA = 1e6
 

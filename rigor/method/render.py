@@ -26,6 +26,11 @@ from rigor.geometry.views import N_VIEWS, view_rotation
 
 log = logging.getLogger(__name__)
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here.
+VERSION = "1"
+CONFIG_SECTIONS = ("render",)
+
 Interpolation = Literal["linear", "nearest"]
 # dtypes cv2.remap handles natively; others go through a wider type (linear) or numpy indexing (nearest).
 _CV_DTYPES = (np.uint8, np.uint16, np.int16, np.float32, np.float64)

@@ -10,23 +10,29 @@ from rigor.method.align import align_blocks
 from rigor.method.blocks import Block
 from rigor.method.fuse.fusion import StreamingFusion, owner_points
 from rigor.geometry.sim3 import Sim3
-from rigor.io.store import ArtifactRef, canonical_json, make_key
+from rigor.io.store import ArtifactRef, canonical_json
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.units_loops import read_verification
-from rigor.pipeline.units_front import VERSIONS, cfg_json, load_prediction
+from rigor.pipeline.stage_keys import stage_config, unit_key
+from rigor.pipeline.units_front import load_prediction
+import rigor.method.align as align_stage
+import rigor.method.fuse.fusion as fuse_stage
+import rigor.method.graph as graph_stage
+import rigor.method.repair.rig_fit as repair_stage
 from rigor.method.graph import LoopEdge, optimize_pose_graph
 from rigor.method.repair.rig_fit import repair_block
 
 
 def align(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
-    key = make_key("align", VERSIONS["align"], {"align": cfg_json(ctx.cfg.align)}, None, [r.key for r in pred_refs])
+    key = unit_key("align", align_stage, ctx.cfg, None, [r.key for r in pred_refs])
+    cfg = stage_config(ctx.cfg, align_stage)
 
     def compute():
         edges = []
         prev = load_prediction(ctx, pred_refs[0])
         for k in range(1, len(blocks)):
             nxt = load_prediction(ctx, pred_refs[k])
-            res = align_blocks(prev, blocks[k - 1], nxt, blocks[k], ctx.cfg.align)
+            res = align_blocks(prev, blocks[k - 1], nxt, blocks[k], cfg)
             edges.append({"k": k, "S": res.S.to_json(), "diagnostics": res.to_json()})
             prev = nxt
         bad = sum(1 for e in edges if not e["diagnostics"].get("ok", True))
@@ -36,12 +42,13 @@ def align(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) ->
 
 
 def repair(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
-    key = make_key("repair", VERSIONS["repair"], {"repair": cfg_json(ctx.cfg.repair)}, None, [r.key for r in pred_refs])
+    key = unit_key("repair", repair_stage, ctx.cfg, None, [r.key for r in pred_refs])
+    cfg = stage_config(ctx.cfg, repair_stage)
 
     def compute():
         arrays, rows = {}, []
         for b, ref in zip(blocks, pred_refs):
-            res = repair_block(load_prediction(ctx, ref), list(b.view_ids), ctx.cfg.repair)
+            res = repair_block(load_prediction(ctx, ref), list(b.view_ids), cfg)
             arrays[f"T_{b.index:04d}"] = res.T_block_cam
             rows += [{"block": b.index, **d.to_row()} for d in res.decisions]
         applied = sum(1 for r in rows if r.get("applied"))
@@ -51,8 +58,8 @@ def repair(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -
 
 
 def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef]) -> ArtifactRef:
-    key = make_key("graph", VERSIONS["graph"], {"graph": cfg_json(ctx.cfg.graph)}, None,
-                   [align_ref.key] + [r.key for r in verify_refs])
+    key = unit_key("graph", graph_stage, ctx.cfg, None, [align_ref.key] + [r.key for r in verify_refs])
+    cfg = stage_config(ctx.cfg, graph_stage)
 
     def compute():
         _, attrs = ctx.store.read(align_ref)
@@ -62,7 +69,7 @@ def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef
             v, _ = read_verification(ctx, r)
             if v.accepted and v.Z is not None:
                 loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, {}))
-        res = optimize_pose_graph(seq, loops, ctx.cfg.graph)
+        res = optimize_pose_graph(seq, loops, cfg)
         chained = [Sim3.identity()]
         for S in seq:
             chained.append(chained[-1] @ S)
@@ -85,8 +92,9 @@ def graph_digest(ctx: RunContext, graph_ref: ArtifactRef) -> str:
 
 
 def fuse(ctx: RunContext, blocks: list[Block], pred_refs, repair_ref: ArtifactRef, graph_ref: ArtifactRef) -> ArtifactRef:
-    key = make_key("fuse", VERSIONS["fuse"], {"fusion": cfg_json(ctx.cfg.fusion)}, None,
+    key = unit_key("fuse", fuse_stage, ctx.cfg, None,
                    [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref)])
+    cfg = stage_config(ctx.cfg, fuse_stage)
 
     def compute():
         G = read_transforms(ctx, graph_ref)
@@ -97,9 +105,9 @@ def fuse(ctx: RunContext, blocks: list[Block], pred_refs, repair_ref: ArtifactRe
                 p = load_prediction(ctx, ref)
                 owned = range(b.own_start - b.start, b.own_stop - b.start)
                 pts, cols = owner_points(p.depth, p.conf, p.K, rep[f"T_{b.index:04d}"], p.images, owned,
-                                         G[b.index], b.index, ctx.cfg.fusion)
+                                         G[b.index], b.index, cfg)
                 fusion.add(pts, cols)
-            pts, cols, stats = fusion.finalize(ctx.cfg.fusion)
+            pts, cols, stats = fusion.finalize(cfg)
         return ({"points": pts.astype(np.float32), "colors": cols.astype(np.uint8)},
                 {"stats": stats.to_json()}, {"points": int(len(pts))})
 

@@ -10,15 +10,17 @@ import json
 import logging
 from pathlib import Path
 
-from rigor.io.store import make_key
 from rigor.pipeline.context import RunContext
+from rigor.pipeline.stage_keys import StageDecl, unit_key
 
 log = logging.getLogger(__name__)
-VERSION = "1"
+# Reads no RigorConfig section: its parameters (floor plan, resolution) come from the capture's ground truth.
+EVALUATE = StageDecl("1", (), __name__ + ".EVALUATE")
 RUN_FILES = ("trajectory.tum", "reconstruction.ply", "loops.csv", "rig_repair.csv")
 
 
 def file_digest(path: Path) -> str:
+    """sha256 hex digest of a file's bytes (read in 4 MiB chunks)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 22), b""):
@@ -27,7 +29,12 @@ def file_digest(path: Path) -> str:
 
 
 def evaluate_against_capture(ctx: RunContext) -> dict | None:
-    """Write OUT/eval/metrics.json when the capture carries ground truth; return the metrics as JSON."""
+    """Evaluate unit: metrics of ``OUT/reconstruction/`` against the capture's own ground truth.
+
+    Returns:
+        None for a capture without ground truth; else the metrics JSON (docs/evaluation.md: ATE/RPE in
+        metres, cloud distances in metres, fractions), also written to ``OUT/eval/metrics.json``.
+    """
     gt = ctx.capture.ground_truth
     if gt is None:
         return None
@@ -39,7 +46,7 @@ def evaluate_against_capture(ctx: RunContext) -> dict | None:
     rec = ctx.out_dir / "reconstruction"
     inputs = [file_digest(rec / f) for f in RUN_FILES]
     inputs += [file_digest(ctx.capture.gt_path(gt.trajectory)), file_digest(ctx.capture.gt_path(gt.cloud))]
-    key = make_key("evaluate", VERSION, {"floorplan": plan, "resolution_m": res}, None, inputs)
+    key = unit_key("evaluate", EVALUATE, ctx.cfg, None, inputs, extra={"floorplan": plan, "resolution_m": res})
 
     def compute():
         metrics = evaluate_run(ctx.out_dir, ctx.capture.gt_path(gt.trajectory),

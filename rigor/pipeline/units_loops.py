@@ -4,19 +4,24 @@ from __future__ import annotations
 import numpy as np
 
 from rigor.method.blocks import Block
-from rigor.io.store import ArtifactRef, make_key
+from rigor.io.store import ArtifactRef
 from rigor.method.loops.jobs import LoopJob, loop_jobs
 from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.units_front import (VERSIONS, cfg_json, chunks_of_views, load_prediction, load_views,
-                                   predict_views, predictor_key_part)
+from rigor.pipeline.stage_keys import StageDecl, stage_config, unit_key
+from rigor.pipeline.units_front import PREDICT, chunks_of_views, load_prediction, predict_views
+import rigor.method.loops.retrieval as retrieve_stage
+import rigor.method.loops.verify as verify_stage
 from rigor.method.loops.retrieval import LoopCandidate, cyclic_candidates, single_view_candidates
 from rigor.method.loops.verify import LoopVerification, verify_loop
 
+# Backend stages: their code is the backend (its identity enters the key), their declaration lives here.
+DESCRIBE = StageDecl("1", ("descriptor",), __name__ + ".DESCRIBE")
+JOINT = StageDecl("1", PREDICT.sections, __name__ + ".JOINT")
+
 
 def describe_chunk(ctx: RunContext, c: int, render_ref: ArtifactRef) -> ArtifactRef:
-    key = make_key("describe", VERSIONS["describe"], {"descriptor": cfg_json(ctx.cfg.descriptor)},
-                   ctx.descriptor.identity, [render_ref.key])
+    key = unit_key("describe", DESCRIBE, ctx.cfg, ctx.descriptor.identity, [render_ref.key])
 
     def compute():
         arrays, _ = ctx.store.read(render_ref)
@@ -28,15 +33,15 @@ def describe_chunk(ctx: RunContext, c: int, render_ref: ArtifactRef) -> Artifact
 
 
 def retrieve(ctx: RunContext, desc_refs: list[ArtifactRef]) -> ArtifactRef:
-    key = make_key("retrieve", VERSIONS["retrieve"], {"retrieval": cfg_json(ctx.cfg.retrieval)}, None,
-                   [r.key for r in desc_refs])
+    key = unit_key("retrieve", retrieve_stage, ctx.cfg, None, [r.key for r in desc_refs])
+    cfg = stage_config(ctx.cfg, retrieve_stage)
 
     def compute():
         desc = np.concatenate([ctx.store.read(r)[0]["desc"] for r in desc_refs])
-        if ctx.cfg.retrieval.mode == "cyclic":
-            cands = cyclic_candidates(desc, ctx.cfg.retrieval)
+        if cfg.mode == "cyclic":
+            cands = cyclic_candidates(desc, cfg)
         else:
-            cands = single_view_candidates(desc.reshape(-1, desc.shape[-1]), ctx.cfg.retrieval)
+            cands = single_view_candidates(desc.reshape(-1, desc.shape[-1]), cfg)
         return {}, {"candidates": [c.to_json() for c in cands]}, {"candidates": len(cands)}
 
     return ctx.unit("retrieve", "retrieve", "candidates", key, compute)
@@ -54,7 +59,7 @@ def job_name(job: LoopJob) -> str:
 
 def joint_predict(ctx: RunContext, job: LoopJob, render_refs: list[ArtifactRef]) -> ArtifactRef:
     ids = list(range(*job.range_a)) + list(range(*job.range_b))
-    key = make_key("joint", VERSIONS["joint"], predictor_key_part(ctx), ctx.predictor.identity,
+    key = unit_key("joint", JOINT, ctx.cfg, ctx.predictor.identity,
                    [render_refs[c].key for c in chunks_of_views(ids)] + [str(ids)])
 
     def compute():
@@ -66,14 +71,13 @@ def joint_predict(ctx: RunContext, job: LoopJob, render_refs: list[ArtifactRef])
 
 def verify(ctx: RunContext, job: LoopJob, joint_ref: ArtifactRef, pred_refs: list[ArtifactRef]) -> ArtifactRef:
     a, b = job.block_a.index, job.block_b.index
-    key = make_key("verify", VERSIONS["verify"],
-                   {"verify": cfg_json(ctx.cfg.verify), "align": cfg_json(ctx.cfg.align),
-                    "repair": cfg_json(ctx.cfg.repair), "job": [list(job.range_a), list(job.range_b)]},
-                   None, [joint_ref.key, pred_refs[a].key, pred_refs[b].key])
+    key = unit_key("verify", verify_stage, ctx.cfg, None, [joint_ref.key, pred_refs[a].key, pred_refs[b].key],
+                   extra={"job": [list(job.range_a), list(job.range_b)]})
+    cfg = stage_config(ctx.cfg, verify_stage)  # only the sections verify declares
 
     def compute():
         res = verify_loop(job, load_prediction(ctx, joint_ref), load_prediction(ctx, pred_refs[a]),
-                          load_prediction(ctx, pred_refs[b]), ctx.cfg)
+                          load_prediction(ctx, pred_refs[b]), cfg)
         return {}, {"verification": res.to_json(), "candidate": job.candidate.to_json(),
                     "range_a": list(job.range_a), "range_b": list(job.range_b)}, {"accepted": res.accepted}
 

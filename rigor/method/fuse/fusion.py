@@ -30,6 +30,11 @@ from rigor.method.fuse.cleanup import (CHUNK_POINTS, FusionStats, cleanup_stats,
 
 log = logging.getLogger(__name__)
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here.
+VERSION = "1"
+CONFIG_SECTIONS = ("fusion",)
+
 VERTEX = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
 
 

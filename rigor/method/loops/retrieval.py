@@ -22,6 +22,11 @@ from rigor.errors import RigorError
 
 log = logging.getLogger(__name__)
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here.
+VERSION = "1"
+CONFIG_SECTIONS = ("retrieval",)
+
 
 @dataclass(frozen=True)
 class LoopCandidate(JsonRecord):

@@ -31,6 +31,11 @@ from rigor.geometry.views import N_VIEWS
 from rigor.method.loops.jobs import LoopJob
 from rigor.method.repair.rig_fit import RepairResult, repair_block
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here, and the unit hands verify_loop a config with only these.
+VERSION = "2"
+CONFIG_SECTIONS = ("verify", "align", "repair")
+
 
 @dataclass(frozen=True)
 class LoopVerification(JsonRecord):
@@ -129,7 +134,8 @@ def block_target(pred: BlockPrediction, block: Block, cfg: RigorConfig) -> Block
 
 def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, pred_b: BlockPrediction,
                 cfg: RigorConfig) -> LoopVerification:
-    """Attach, measure and gate one candidate. ``joint`` holds window a's views then window b's."""
+    """Attach, measure and gate one candidate. ``joint`` holds window a's views then window b's; ``cfg``
+    is the run config (the unit passes a view of only ``CONFIG_SECTIONS``)."""
     ids_a = list(range(*job.range_a))
     ids_b = list(range(*job.range_b))
     na = len(ids_a)

@@ -28,6 +28,11 @@ from rigor.method.repair.overlap import OverlapCheck, validate_repair
 
 log = logging.getLogger(__name__)
 
+# Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
+# covers every config section listed here.
+VERSION = "1"
+CONFIG_SECTIONS = ("repair",)
+
 
 @dataclass(frozen=True)
 class RigFit:
