@@ -37,24 +37,26 @@ class RunContext:
     runlog: RunLog
     capture_key: str
     progress: Callable[[str, int, int], None] | None = None
-    report_inputs: dict = field(default_factory=dict)
     # One predictor call at a time: a GPU serialises them anyway, and ray casting shares one scene.
     predict_lock: threading.Lock = field(default_factory=threading.Lock)
 
     @cached_property
     def predictor(self):
+        """The run's predictor backend (``cfg.predictor``)."""
         from rigor.backends.registry import make_predictor
 
         return make_predictor(self.cfg, self.capture)
 
     @cached_property
     def descriptor(self):
+        """The run's descriptor backend (``cfg.descriptor``)."""
         from rigor.backends.registry import make_descriptor
 
         return make_descriptor(self.cfg.descriptor)
 
     @cached_property
     def masker(self):
+        """The run's masker backend (``cfg.masker``), projecting static masks like the render stage."""
         from rigor.backends.registry import make_masker
 
         return make_masker(self.cfg.masker, mask_projection(self.cfg))

@@ -17,6 +17,7 @@ log = logging.getLogger(__name__)
 
 
 def versions() -> dict:
+    """Python's and the installed key packages' versions, for run.json."""
     import importlib.metadata as md
 
     out = {"python": platform.python_version()}
@@ -44,6 +45,9 @@ def check_out_dir(out_dir: Path, capture_key: str, force: bool) -> None:
 
 def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig, store_url: str | None = None,
                 force: bool = False, progress=None) -> RunContext:
+    """Open the capture, check ``out_dir`` (see :func:`check_out_dir`), build the backends (missing weights
+    fail here), open the store (default ``out_dir/artifacts``) and the run log; ``progress(stage, i, n)``
+    is called after each unit when given."""
     capture = open_capture(Path(capture_path))
     out_dir = Path(out_dir)
     capture_key = capture.digest()
@@ -70,6 +74,7 @@ def make_backends(cfg: RigorConfig, capture) -> dict:
 
 
 def record_backends(ctx: RunContext) -> None:
+    """Write the backends' identities (kind, weights sha256, ...) into run.json."""
     backends = {"predictor": ctx.predictor.identity, "masker": ctx.masker.identity}
     if ctx.cfg.retrieval.mode != "none":
         backends["descriptor"] = ctx.descriptor.identity

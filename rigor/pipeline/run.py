@@ -13,7 +13,7 @@ from typing import Callable
 from rigor.pipeline.units_back import align, fuse, graph, repair
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.units_eval import evaluate_against_capture
-from rigor.pipeline.export import export_outputs, write_run_report
+from rigor.pipeline.export import collect_results, export_outputs, write_run_report
 from rigor.pipeline.units_loops import describe_chunk, joint_predict, jobs_from, retrieve, verify
 from rigor.pipeline.prepare import record_backends
 from rigor.pipeline.units_front import blocks_of, n_chunks, predict_block, render_chunk
@@ -23,6 +23,7 @@ Mapper = Callable[[str, Callable, list[tuple]], list]
 
 
 def serial_mapper(ctx: RunContext) -> Mapper:
+    """The direct runner's mapper: each unit in order, in this process, reporting progress."""
     def run(stage: str, fn: Callable, arg_list: list[tuple]) -> list:
         out = []
         for i, args in enumerate(arg_list):
@@ -49,6 +50,8 @@ def run_recipe(ctx: RunContext, mapper: Mapper | None = None) -> dict:
 
 
 def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
+    """The recipe: render, predict, align, repair, [describe, retrieve, joint, verify], graph, fuse, then
+    export from the typed results and evaluate (report.html rewritten with the metrics)."""
     blocks = blocks_of(ctx)
     render_refs = mapper("render", partial(render_chunk, ctx), [(c,) for c in range(n_chunks(ctx))])
     pred_refs = mapper("predict", partial(predict_block, ctx), [(b, render_refs) for b in blocks])
@@ -63,8 +66,9 @@ def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
         verify_refs = mapper("verify", partial(verify, ctx), [(j, r, pred_refs) for j, r in zip(jobs, joint_refs)])
     graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs)])[0]
     fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
-    summary = export_outputs(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
+    results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
+    report = export_outputs(ctx, results)
     metrics = mapper("evaluate", partial(evaluate_against_capture, ctx), [()])[0]
     if metrics is not None:
-        write_run_report(ctx, ctx.out_dir / "reconstruction" / "report.html", metrics)
-    return {"summary": summary, "metrics": metrics}
+        write_run_report(ctx, ctx.out_dir / "reconstruction" / "report.html", report, metrics)
+    return {"summary": report.summary, "metrics": metrics}

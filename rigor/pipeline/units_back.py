@@ -1,4 +1,5 @@
-"""Stage units of the back end: sequential alignment, rig repair, pose graph, fusion."""
+"""Stage units of the back end: sequential alignment, rig repair, pose graph, fusion. Each is declared by
+its method module (``VERSION``, ``CONFIG_SECTIONS``); each ``read_*`` returns the unit's typed result."""
 from __future__ import annotations
 
 import hashlib
@@ -6,24 +7,34 @@ import tempfile
 
 import numpy as np
 
-from rigor.method.align import align_blocks
-from rigor.method.blocks import Block
-from rigor.method.fuse.fusion import StreamingFusion, owner_points
-from rigor.geometry.sim3 import Sim3
-from rigor.io.store import ArtifactRef, canonical_json
-from rigor.pipeline.context import RunContext
-from rigor.pipeline.units_loops import read_verification
-from rigor.pipeline.stage_keys import stage_config, unit_key
-from rigor.pipeline.units_front import load_prediction
 import rigor.method.align as align_stage
 import rigor.method.fuse.fusion as fuse_stage
 import rigor.method.graph as graph_stage
 import rigor.method.repair.rig_fit as repair_stage
-from rigor.method.graph import LoopEdge, optimize_pose_graph
+from rigor.core.records import from_json, to_json
+from rigor.io.store import ArtifactRef, canonical_json
+from rigor.method.align import align_blocks
+from rigor.method.blocks import Block
+from rigor.method.fuse.fusion import StreamingFusion, owner_points
+from rigor.method.graph import LoopEdge, chain, optimize_pose_graph
 from rigor.method.repair.rig_fit import repair_block
+from rigor.pipeline.context import RunContext
+from rigor.pipeline.payloads import (AlignEdge, Alignment, BlockRepairs, FuseAttrs, FusedCloud, PoseGraph,
+                                     RepairDecisions, RepairRow)
+from rigor.pipeline.stage_keys import stage_config, unit_key
+from rigor.pipeline.units_front import load_prediction
+from rigor.pipeline.units_loops import read_verification
 
 
 def align(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
+    """Align unit: the K-1 sequential Sim(3) edges between adjacent blocks from their shared views.
+
+    Args:
+        blocks: the K blocks; ``pred_refs``: their predictions, by block index.
+    Returns:
+        Ref whose attrs are :class:`Alignment` (read with :func:`read_alignment`); edge k's ``S`` maps block
+        k's frame into block k-1's (block units).
+    """
     key = unit_key("align", align_stage, ctx.cfg, None, [r.key for r in pred_refs])
     cfg = stage_config(ctx.cfg, align_stage)
 
@@ -33,15 +44,26 @@ def align(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) ->
         for k in range(1, len(blocks)):
             nxt = load_prediction(ctx, pred_refs[k])
             res = align_blocks(prev, blocks[k - 1], nxt, blocks[k], cfg)
-            edges.append({"k": k, "S": res.S.to_json(), "diagnostics": res.to_json()})
+            edges.append(AlignEdge(k, res.S, res))
             prev = nxt
-        bad = sum(1 for e in edges if not e["diagnostics"].get("ok", True))
-        return {}, {"edges": edges}, {"edges": len(edges), "bridged": bad}
+        bad = sum(1 for e in edges if not e.diagnostics.ok)
+        return {}, to_json(Alignment(tuple(edges))), {"edges": len(edges), "bridged": bad}
 
     return ctx.unit("align", "align", "alignment", key, compute)
 
 
+def read_alignment(ctx: RunContext, ref: ArtifactRef) -> list[AlignEdge]:
+    """The align unit's K-1 sequential edges, edge k (1..K-1) at position k-1."""
+    return list(from_json(Alignment, ctx.store.read(ref)[1]).edges)
+
+
 def repair(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
+    """Repair unit: rig fit and validated single-view repair of every complete panorama of every block.
+
+    Returns:
+        Ref of arrays ``T_<kkkk>`` (N_k, 4, 4) float64 (block k's repaired camera-to-block poses, block units)
+        and attrs :class:`RepairDecisions` (read both with :func:`read_repair`).
+    """
     key = unit_key("repair", repair_stage, ctx.cfg, None, [r.key for r in pred_refs])
     cfg = stage_config(ctx.cfg, repair_stage)
 
@@ -50,65 +72,87 @@ def repair(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -
         for b, ref in zip(blocks, pred_refs):
             res = repair_block(load_prediction(ctx, ref), list(b.view_ids), cfg)
             arrays[f"T_{b.index:04d}"] = res.T_block_cam
-            rows += [{"block": b.index, **d.to_row()} for d in res.decisions]
-        applied = sum(1 for r in rows if r.get("applied"))
-        return arrays, {"decisions": rows}, {"panorama_blocks": len(rows), "applied": applied}
+            rows += [RepairRow.of(b.index, d) for d in res.decisions]
+        applied = sum(1 for r in rows if r.applied)
+        return arrays, to_json(RepairDecisions(tuple(rows))), {"panorama_blocks": len(rows), "applied": applied}
 
     return ctx.unit("repair", "repair", "repair", key, compute)
 
 
+def read_repair(ctx: RunContext, ref: ArtifactRef) -> BlockRepairs:
+    """The repair unit's poses (by block index) and decision rows."""
+    arrays, attrs = ctx.store.read(ref)
+    T = {int(name[2:]): a for name, a in arrays.items() if name.startswith("T_")}
+    return BlockRepairs(T, from_json(RepairDecisions, attrs).decisions)
+
+
 def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef]) -> ArtifactRef:
+    """Graph unit: the Sim(3) pose graph over the sequential edges and the accepted loops (weight 1).
+
+    Returns:
+        Ref whose attrs are :class:`PoseGraph` (read with :func:`read_graph`): ``G`` (K Sim3, block k ->
+        world = block 0's frame) and the sequential chain ``G_pre_loop``.
+    """
     key = unit_key("graph", graph_stage, ctx.cfg, None, [align_ref.key] + [r.key for r in verify_refs])
     cfg = stage_config(ctx.cfg, graph_stage)
 
     def compute():
-        _, attrs = ctx.store.read(align_ref)
-        seq = [Sim3.from_json(e["S"]) for e in attrs["edges"]]
+        seq = [e.S for e in read_alignment(ctx, align_ref)]
         loops = []
         for r in verify_refs:
-            v, _ = read_verification(ctx, r)
+            v = read_verification(ctx, r).verification
             if v.accepted and v.Z is not None:
                 loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, {}))
         res = optimize_pose_graph(seq, loops, cfg)
-        chained = [Sim3.identity()]
-        for S in seq:
-            chained.append(chained[-1] @ S)
-        return {}, {"G": [g.to_json() for g in res.G], "G_pre_loop": [g.to_json() for g in chained],
-                    "result": res.to_json()}, {"blocks": len(res.G), "loops": len(loops)}
+        record = PoseGraph(tuple(res.G), tuple(chain(seq)), res)
+        return {}, to_json(record), {"blocks": len(res.G), "loops": len(loops)}
 
     return ctx.unit("graph", "graph", "graph", key, compute)
 
 
-def read_transforms(ctx: RunContext, graph_ref: ArtifactRef, which: str = "G") -> list[Sim3]:
-    _, attrs = ctx.store.read(graph_ref)
-    return [Sim3.from_json(d) for d in attrs[which]]
+def read_graph(ctx: RunContext, ref: ArtifactRef) -> PoseGraph:
+    """The graph unit's optimised and pre-loop block transforms and solver result."""
+    return from_json(PoseGraph, ctx.store.read(ref)[1])
 
 
 def graph_digest(ctx: RunContext, graph_ref: ArtifactRef) -> str:
     """Content digest of the optimised block transforms G (all that fuse reads from the graph), so that a
     change upstream which leaves G as it was (e.g. a threshold that flips no loop) reuses the cloud."""
-    _, attrs = ctx.store.read(graph_ref)
-    return "G:" + hashlib.sha256(canonical_json(attrs["G"]).encode()).hexdigest()
+    G = to_json(list(read_graph(ctx, graph_ref).G))
+    return "G:" + hashlib.sha256(canonical_json(G).encode()).hexdigest()
 
 
-def fuse(ctx: RunContext, blocks: list[Block], pred_refs, repair_ref: ArtifactRef, graph_ref: ArtifactRef) -> ArtifactRef:
+def fuse(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], repair_ref: ArtifactRef,
+         graph_ref: ArtifactRef) -> ArtifactRef:
+    """Fuse unit: owner points of every block (repaired poses, moved by its ``G``), cleaned by occupancy.
+
+    Returns:
+        Ref of arrays ``points`` (M, 3) float32 world metres and ``colors`` (M, 3) uint8, attrs
+        :class:`FuseAttrs` (read all with :func:`read_cloud`).
+    """
     key = unit_key("fuse", fuse_stage, ctx.cfg, None,
                    [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref)])
     cfg = stage_config(ctx.cfg, fuse_stage)
 
     def compute():
-        G = read_transforms(ctx, graph_ref)
-        rep, _ = ctx.store.read(repair_ref)
+        G = read_graph(ctx, graph_ref).G
+        rep = read_repair(ctx, repair_ref)
         with tempfile.TemporaryDirectory(dir=ctx.out_dir) as tmp:
             fusion = StreamingFusion(tmp)
             for b, ref in zip(blocks, pred_refs):
                 p = load_prediction(ctx, ref)
                 owned = range(b.own_start - b.start, b.own_stop - b.start)
-                pts, cols = owner_points(p.depth, p.conf, p.K, rep[f"T_{b.index:04d}"], p.images, owned,
+                pts, cols = owner_points(p.depth, p.conf, p.K, rep.T_block_cam[b.index], p.images, owned,
                                          G[b.index], b.index, cfg)
                 fusion.add(pts, cols)
             pts, cols, stats = fusion.finalize(cfg)
         return ({"points": pts.astype(np.float32), "colors": cols.astype(np.uint8)},
-                {"stats": stats.to_json()}, {"points": int(len(pts))})
+                to_json(FuseAttrs(stats)), {"points": int(len(pts))})
 
     return ctx.unit("fuse", "fuse", "cloud", key, compute)
+
+
+def read_cloud(ctx: RunContext, ref: ArtifactRef) -> FusedCloud:
+    """The fuse unit's cloud and its cleanup counts."""
+    arrays, attrs = ctx.store.read(ref)
+    return FusedCloud(arrays["points"], arrays["colors"], from_json(FuseAttrs, attrs).stats)

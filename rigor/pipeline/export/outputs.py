@@ -12,12 +12,16 @@ from pathlib import Path
 
 import numpy as np
 
-from rigor.method.blocks import Block, owner_of_view
+from rigor.core.numerics import finite_or_none
+from rigor.core.records import to_json
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3
 from rigor.geometry.views import view_rotations
 from rigor.io.capture import Capture
 from rigor.io.tum import Trajectory, write_tum
+from rigor.method.blocks import Block, owner_of_view
+from rigor.method.loops.retrieval import LoopCandidate
+from rigor.pipeline.payloads import VerifiedLoop
 
 
 def view_poses(blocks: list[Block], T_repaired: dict[int, np.ndarray], G: list[Sim3], n_views: int) -> np.ndarray:
@@ -41,6 +45,8 @@ def panorama_poses(T_views: np.ndarray) -> np.ndarray:
 
 
 def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: np.ndarray, suffix: str = "") -> None:
+    """trajectory{suffix}.tum from ``T_views`` (4P, 4, 4) world view poses; without ``suffix`` also views.tum,
+    views.csv, camera_poses.txt and intrinsic.txt (``K_views`` (4P, 3, 3), pixels at prediction size)."""
     ts = capture.timestamps()
     write_tum(out / f"trajectory{suffix}.tum", Trajectory(ts, panorama_poses(T_views)),
               header="timestamp tx ty tz qx qy qz qw  (rig centre + base orientation, T_world_pano)")
@@ -71,23 +77,25 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             w.writerow({k: json.dumps(v) if isinstance(v, (list, dict, tuple)) else v for k, v in r.items()})
 
 
-def loop_rows(candidates: list[dict], verifications: list[dict]) -> list[dict]:
-    """One row per retrieval candidate, joined with its verification when it was verified."""
-    by_pair = {(v["candidate"]["pano_a"], v["candidate"]["pano_b"]): v for v in verifications}
+def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop]) -> list[dict]:
+    """loops.csv (a published layout): one row per retrieval candidate, joined with its verification when it
+    was verified; non-finite errors and scales are empty, ranges are global view ids ``[start, stop)``."""
+    by_pair = {(v.candidate.pano_a, v.candidate.pano_b): v for v in verifications}
     rows = []
     for c in candidates:
-        v = by_pair.get((c["pano_a"], c["pano_b"]))
-        row = {"pano_a": c["pano_a"], "pano_b": c["pano_b"], "view_a": c["view_a"], "view_b": c["view_b"],
-               "shift": c["shift"], "score": c["score"], "view_scores": c.get("view_scores"),
+        v = by_pair.get((c.pano_a, c.pano_b))
+        row = {"pano_a": c.pano_a, "pano_b": c.pano_b, "view_a": c.view_a, "view_b": c.view_b,
+               "shift": c.shift, "score": c.score, "view_scores": to_json(c.view_scores),
                "verified": v is not None}
         if v is not None:
-            ver = v["verification"]
-            row.update({"block_a": ver["block_a"], "block_b": ver["block_b"], "range_a": v["range_a"],
-                        "range_b": v["range_b"], "err_a_m": ver["err_a_m"], "err_b_m": ver["err_b_m"],
-                        "scale": ver["scale"], "rig_acceptance_a": ver["rig_acceptance_a"],
-                        "rig_acceptance_b": ver["rig_acceptance_b"],
-                        **{f"cross_{k}": x for k, x in ver["cross_side"].items() if not isinstance(x, (list, dict))},
-                        "accepted": ver["accepted"], "reasons": ";".join(ver["reasons"])})
+            ver = v.verification
+            row.update({"block_a": ver.block_a, "block_b": ver.block_b, "range_a": to_json(v.range_a),
+                        "range_b": to_json(v.range_b), "err_a_m": finite_or_none(ver.err_a_m),
+                        "err_b_m": finite_or_none(ver.err_b_m), "scale": finite_or_none(ver.scale),
+                        "rig_acceptance_a": finite_or_none(ver.rig_acceptance_a),
+                        "rig_acceptance_b": finite_or_none(ver.rig_acceptance_b),
+                        **{f"cross_{k}": x for k, x in ver.cross_side.items() if not isinstance(x, (list, dict))},
+                        "accepted": ver.accepted, "reasons": ";".join(ver.reasons)})
         else:
             row.update({"accepted": False, "reasons": "not_verified (another candidate of this block pair ranked higher, or same block)"})
         rows.append(row)

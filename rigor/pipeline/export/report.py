@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import html
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +58,7 @@ def loop_graph_svg(n_blocks: int, loops: list[tuple[int, int, bool]], size: int 
 
 
 def table(rows: list[dict]) -> str:
+    """An HTML table of ``rows`` (columns of the first row; floats to 4 significant digits)."""
     if not rows:
         return "<p>(none)</p>"
     cols = list(rows[0])
@@ -69,20 +71,36 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def write_report(path: Path, *, title: str, notices: list[str], summary: dict, trajectory: str, graph: str,
-                 repair_stats: list[dict], loop_rows: list[dict], timings: list[dict], metrics: dict | None) -> None:
+@dataclass(frozen=True)
+class ReportInputs:
+    """What report.html shows of one run besides timings and metrics: ``summary`` (summary.json), the two
+    SVG figures, the repair counts and the loop candidates' table rows (from loops.csv)."""
+
+    title: str
+    notices: list[str]
+    summary: dict
+    trajectory: str
+    graph: str
+    repair_stats: list[dict]
+    loop_rows: list[dict]
+
+
+def write_report(path: Path, report: ReportInputs, *, timings: list[dict], metrics: dict | None) -> None:
+    """Write ``path`` atomically: ``report``, the stage ``timings`` (RunLog.stage_timings) and the evaluation's
+    flat ``metrics`` (nested dicts are left out) when there is one."""
+    title, summary = report.title, report.summary
     style = ("body{font-family:sans-serif;margin:2em;max-width:1100px}table{border-collapse:collapse;font-size:12px}"
              "td,th{border:1px solid #ccc;padding:2px 6px}.notice{background:#fff3cd;padding:.6em;border:1px solid #e0c97f}")
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
              f"<style>{style}</style></head><body><h1>{html.escape(title)}</h1>"]
-    parts += [f"<p class='notice'>{html.escape(n)}</p>" for n in notices]
+    parts += [f"<p class='notice'>{html.escape(n)}</p>" for n in report.notices]
     parts.append("<h2>Summary</h2>" + table([summary]))
     if metrics:
         parts.append("<h2>Evaluation</h2>" + table([{k: v for k, v in metrics.items() if not isinstance(v, dict)}]))
-    parts.append("<h2>Trajectory (top view)</h2>" + trajectory)
-    parts.append("<h2>Loop graph (blocks)</h2>" + graph)
-    parts.append("<h2>Rig repair</h2>" + table(repair_stats))
-    parts.append("<h2>Loop candidates</h2>" + table(loop_rows))
+    parts.append("<h2>Trajectory (top view)</h2>" + report.trajectory)
+    parts.append("<h2>Loop graph (blocks)</h2>" + report.graph)
+    parts.append("<h2>Rig repair</h2>" + table(report.repair_stats))
+    parts.append("<h2>Loop candidates</h2>" + table(report.loop_rows))
     parts.append("<h2>Timings</h2>" + table(timings))
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text("".join(parts) + "</body></html>")

@@ -1,95 +1,135 @@
-"""Write the run directory (architecture.md §7) from the stage artifacts, atomically: everything goes to
+"""Write the run directory (architecture.md §7) from the units' typed results, atomically: everything goes to
 ``OUT/reconstruction.partial`` first and replaces ``OUT/reconstruction`` only when complete."""
 from __future__ import annotations
 
 import json
 import logging
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from rigor.core.records import to_json
 from rigor.io.ply import write_ply
-from rigor.pipeline.export.outputs import loop_rows, panorama_poses, view_poses, write_csv, write_pose_files
-from rigor.pipeline.units_back import read_transforms
+from rigor.io.store import ArtifactRef
+from rigor.method.blocks import Block
+from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.units_loops import read_verification
+from rigor.pipeline.export.outputs import loop_rows, panorama_poses, view_poses, write_csv, write_pose_files
+from rigor.pipeline.export.report import ReportInputs, loop_graph_svg, trajectory_svg, write_report
+from rigor.pipeline.payloads import AlignEdge, BlockRepairs, FusedCloud, PoseGraph, VerifiedLoop
+from rigor.pipeline.units_back import read_alignment, read_cloud, read_graph, read_repair
 from rigor.pipeline.units_front import load_prediction
-from rigor.pipeline.export.report import loop_graph_svg, trajectory_svg, write_report
+from rigor.pipeline.units_loops import read_verification
 
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class RunResults:
+    """Every unit result the run directory is written from. ``K_views`` (4P, 3, 3) float64: each view's
+    intrinsics at the prediction resolution, from its owner block."""
+
+    blocks: list[Block]
+    K_views: np.ndarray
+    alignment: list[AlignEdge]
+    repair: BlockRepairs
+    graph: PoseGraph
+    cloud: FusedCloud
+    candidates: list[LoopCandidate]
+    verifications: list[VerifiedLoop]
+
+
 def simulated_notice(identity: dict) -> str | None:
+    """The report's warning for a simulated predictor (``identity`` its backend identity), else None."""
     if identity.get("kind") == "simulated" or identity.get("simulated"):
         return ("PREDICTIONS WERE SIMULATED FROM GROUND TRUTH (simulated predictor): these numbers measure the "
                 "method's machinery under a synthetic error model, not a real network.")
     return None
 
 
-def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref,
-                   cands, verify_refs) -> dict:
-    out = ctx.out_dir / "reconstruction.partial"
-    shutil.rmtree(out, ignore_errors=True)
-    out.mkdir(parents=True)
-    G = read_transforms(ctx, graph_ref)
-    rep, rep_attrs = ctx.store.read(repair_ref)
-    T_rep = {b.index: rep[f"T_{b.index:04d}"] for b in blocks}
-    n_views = 4 * ctx.capture.n_panoramas
-    T_views = view_poses(blocks, T_rep, G, n_views)
-    K_views = np.empty((n_views, 3, 3))
+def collect_results(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], align_ref: ArtifactRef,
+                    repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef,
+                    cands: list[LoopCandidate], verify_refs: list[ArtifactRef]) -> RunResults:
+    """Read every unit's typed result from the store (``cands``: the retrieved candidates, best first)."""
+    K_views = np.empty((4 * ctx.capture.n_panoramas, 3, 3))
     for b, ref in zip(blocks, pred_refs):
         K = load_prediction(ctx, ref).K
         K_views[b.own_start:b.own_stop] = K[b.own_start - b.start:b.own_stop - b.start]
-    write_pose_files(out, ctx.capture, T_views, K_views)
-    verifications = [read_verification(ctx, r)[1] for r in verify_refs]
-    n_accepted = sum(1 for v in verifications if v["verification"]["accepted"])
+    return RunResults(blocks, K_views, read_alignment(ctx, align_ref), read_repair(ctx, repair_ref),
+                      read_graph(ctx, graph_ref), read_cloud(ctx, fuse_ref), list(cands),
+                      [read_verification(ctx, r) for r in verify_refs])
+
+
+def export_outputs(ctx: RunContext, res: RunResults) -> ReportInputs:
+    """Write ``OUT/reconstruction/`` (docs/outputs.md) from ``res``; returns what report.html shows, so the
+    report can be rewritten with the evaluation (:func:`write_run_report`); its ``summary`` is summary.json."""
+    out = ctx.out_dir / "reconstruction.partial"
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    T_rep = res.repair.T_block_cam
+    n_views = len(res.K_views)
+    T_views = view_poses(res.blocks, T_rep, list(res.graph.G), n_views)
+    write_pose_files(out, ctx.capture, T_views, res.K_views)
+    n_accepted = sum(1 for v in res.verifications if v.verification.accepted)
     if n_accepted:
-        pre = view_poses(blocks, T_rep, read_transforms(ctx, graph_ref, "G_pre_loop"), n_views)
-        write_pose_files(out, ctx.capture, pre, K_views, suffix="_pre_loop")
+        pre = view_poses(res.blocks, T_rep, list(res.graph.G_pre_loop), n_views)
+        write_pose_files(out, ctx.capture, pre, res.K_views, suffix="_pre_loop")
         np.savetxt(out / "camera_poses_pre_loop.txt", pre.reshape(-1, 16), fmt="%.9g")
-    rows = loop_rows([c.to_json() for c in cands], verifications)
+    rows = loop_rows(res.candidates, res.verifications)
     write_csv(out / "loops.csv", rows)
-    write_csv(out / "rig_repair.csv", rep_attrs["decisions"])
-    cloud, _ = ctx.store.read(fuse_ref)
-    write_ply(out / "reconstruction.ply", cloud["points"], cloud["colors"])
-    _, align_attrs = ctx.store.read(align_ref)
-    bridged = [e for e in align_attrs["edges"] if not e["diagnostics"].get("ok", True)]
+    write_csv(out / "rig_repair.csv", [to_json(r) for r in res.repair.rows])
+    write_ply(out / "reconstruction.ply", res.cloud.points, res.cloud.colors)
+    bridged = [e for e in res.alignment if not e.diagnostics.ok]
     for e in bridged:
-        log.warning("sequential edge %d-%d had no usable overlap: bridged (%s)", e["k"] - 1, e["k"],
-                    e["diagnostics"].get("reason", ""))
-    decisions = rep_attrs["decisions"]
-    summary = {"panoramas": ctx.capture.n_panoramas, "views": n_views, "blocks": len(blocks),
-               "points": int(len(cloud["points"])), "loop_candidates": len(cands),
-               "loops_verified": len(verifications), "loops_accepted": n_accepted,
-               "repairs_applied": sum(1 for d in decisions if d.get("applied")),
-               "rig_eligible": sum(1 for d in decisions if d.get("eligible")),
-               "rig_accepted": sum(1 for d in decisions if d.get("accepted")),
-               "sequential_edges_bridged": len(bridged), "preset": ctx.cfg.preset,
-               "predictor": ctx.predictor.identity.get("kind", "?")}
+        log.warning("sequential edge %d-%d had no usable overlap: bridged (%s)", e.k - 1, e.k, e.diagnostics.reason)
+    summary = run_summary(ctx, res, n_accepted, len(bridged))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    report = report_inputs(ctx, res, summary, rows, T_views)
+    write_report(out / "report.html", report, timings=ctx.runlog.stage_timings(), metrics=None)
+    _publish(out, ctx.out_dir / "reconstruction")
+    return report
+
+
+def run_summary(ctx: RunContext, res: RunResults, n_accepted: int, n_bridged: int) -> dict:
+    """summary.json (a published layout: these keys in this order)."""
+    rows = res.repair.rows
+    return {"panoramas": ctx.capture.n_panoramas, "views": len(res.K_views), "blocks": len(res.blocks),
+            "points": int(len(res.cloud.points)), "loop_candidates": len(res.candidates),
+            "loops_verified": len(res.verifications), "loops_accepted": n_accepted,
+            "repairs_applied": sum(1 for r in rows if r.applied), "rig_eligible": sum(1 for r in rows if r.eligible),
+            "rig_accepted": sum(1 for r in rows if r.accepted), "sequential_edges_bridged": n_bridged,
+            "preset": ctx.cfg.preset, "predictor": ctx.predictor.identity.get("kind", "?")}
+
+
+def report_inputs(ctx: RunContext, res: RunResults, summary: dict, rows: list[dict],
+                  T_views: np.ndarray) -> ReportInputs:
+    """What report.html shows besides timings and metrics. ``T_views`` (4P, 4, 4) world view poses."""
     centres = panorama_poses(T_views)[:, :3, 3]
-    loops = [(v["candidate"]["pano_a"], v["candidate"]["pano_b"], v["verification"]["accepted"]) for v in verifications]
-    block_loops = [(v["verification"]["block_a"], v["verification"]["block_b"], v["verification"]["accepted"])
-                   for v in verifications]
-    ctx.report_inputs = {
-        "title": f"rigor reconstruction — {ctx.capture.root}",
-        "notices": [n for n in [simulated_notice(ctx.predictor.identity)] if n], "summary": summary,
-        "trajectory": trajectory_svg(centres, loops), "graph": loop_graph_svg(len(blocks), block_loops),
-        "repair_stats": [{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
-        "loop_rows": [{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
-                      for r in rows]}
-    write_run_report(ctx, out / "report.html", None)
-    final = ctx.out_dir / "reconstruction"
-    old = ctx.out_dir / "reconstruction.old"
+    loops = [(v.candidate.pano_a, v.candidate.pano_b, v.verification.accepted) for v in res.verifications]
+    block_loops = [(v.verification.block_a, v.verification.block_b, v.verification.accepted)
+                   for v in res.verifications]
+    return ReportInputs(
+        title=f"rigor reconstruction — {ctx.capture.root}",
+        notices=[n for n in [simulated_notice(ctx.predictor.identity)] if n], summary=summary,
+        trajectory=trajectory_svg(centres, loops), graph=loop_graph_svg(len(res.blocks), block_loops),
+        repair_stats=[{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
+        loop_rows=[{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
+                   for r in rows])
+
+
+def _publish(partial: Path, final: Path) -> None:
+    """Replace ``final`` by the complete ``partial`` directory (the old one is moved aside, then removed)."""
+    old = final.with_name(final.name + ".old")
     shutil.rmtree(old, ignore_errors=True)
     if final.exists():
         final.rename(old)
-    out.rename(final)
+    partial.rename(final)
     shutil.rmtree(old, ignore_errors=True)
-    return summary
 
 
-def write_run_report(ctx: RunContext, path: Path, metrics: dict | None) -> None:
-    """(Re)write report.html from the inputs the export gathered, with the evaluation when there is one."""
-    write_report(path, **ctx.report_inputs, timings=ctx.runlog.stage_timings(), metrics=metrics)
+def write_run_report(ctx: RunContext, path: Path, report: ReportInputs, metrics: dict | None) -> None:
+    """(Re)write report.html from ``report`` (what :func:`export_outputs` returned), the stage timings so
+    far and the evaluation's metrics JSON when there is one."""
+    write_report(path, report, timings=ctx.runlog.stage_timings(), metrics=metrics)
