@@ -31,7 +31,8 @@ One validated schema (`rigor/config/`, pydantic v2, `extra="forbid"`, frozen, a 
 The effective config is built as: preset (`--preset`, default `paper`) → YAML file (`--config FILE`, a nested
 mapping of the same sections) → command-line overrides (`--set section.field=VALUE`, values parsed as YAML,
 and the shortcuts `--predictor`, `--weights`, `--descriptor`, `--descriptor-weights`, `--masker`, `--static-mask`).
-The effective config is recorded in `run.json`; every stage's cache key contains its own section.
+The effective config is recorded in `run.json`; every stage's cache key contains the sections it declares
+(`CONFIG_SECTIONS` in its module; verify reads `verify`, `align` and `repair`, render also `masker`).
 In Python: `rigor.config.load_config(preset, yaml_path, overrides)`; the presets as validated configs are
 `rigor.config.preset_config(name)` / `PRESET_CONFIGS`. An unknown field, a wrong type, a value out of its
 range or an ordered pair out of order is refused with the dotted place of the error.
