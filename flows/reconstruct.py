@@ -1,4 +1,4 @@
-"""Prefect flows over rigor's stage units (architecture.md §6). Thin: every unit of the recipe becomes one
+"""Prefect flows over rigor's stage units (docs/architecture.md §6). Thin: every unit of the recipe becomes one
 task run; reuse, locking and corruption checks live in the artifact store (content keys, never the run id),
 so Prefect's own result cache is not used for artifacts (NO_CACHE; results are small JSON references)."""
 from __future__ import annotations

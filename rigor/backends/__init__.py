@@ -1,1 +1,1 @@
-"""Backends behind Protocols: predictors, descriptors, maskers (architecture.md §4)."""
+"""Backends behind Protocols: predictors, descriptors, maskers (docs/architecture.md §4)."""

@@ -1,4 +1,4 @@
-"""Depth Anything 3 predictor (architecture.md §4; reference notes §A).
+"""Depth Anything 3 predictor (docs/architecture.md §4; the authors' code).
 
 | call | input | output |
 |---|---|---|

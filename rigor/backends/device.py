@@ -1,6 +1,6 @@
 """Device and autocast selection shared by the torch backends (DA3, SALAD, Grounded-SAM).
 
-Policy (architecture.md §4): CUDA autocast in bf16 when the GPU's compute capability is >= 8 (Ampere and
+Policy (docs/architecture.md §4): CUDA autocast in bf16 when the GPU's compute capability is >= 8 (Ampere and
 newer), fp16 below that; plain fp32 on CPU (CPU fp16 autocast is slow and DA3's own default would pick it).
 """
 from __future__ import annotations

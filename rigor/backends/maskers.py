@@ -1,4 +1,4 @@
-"""Weight-free maskers: which view pixels to suppress (True = suppress; architecture.md §4).
+"""Weight-free maskers: which view pixels to suppress (True = suppress; docs/architecture.md §4).
 
 | masker | ``mask(views)`` returns (N, H, W) bool from N ``ViewInput`` of (H, W) |
 |---|---|

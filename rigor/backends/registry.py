@@ -1,4 +1,4 @@
-"""Backend registry: config ``kind`` -> backend object (architecture.md §4).
+"""Backend registry: config ``kind`` -> backend object (docs/architecture.md §4).
 
 Real (weight-loading) backends are imported lazily, so the weight-free defaults work without torch or
 transformers being imported, and a missing optional dependency is a clear :class:`BackendError`.

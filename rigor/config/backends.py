@@ -1,4 +1,4 @@
-"""Config sections of the backends: chosen by a ``kind`` literal (architecture.md §4)."""
+"""Config sections of the backends: chosen by a ``kind`` literal (docs/architecture.md §4)."""
 from __future__ import annotations
 
 from typing import Literal

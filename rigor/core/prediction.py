@@ -66,7 +66,7 @@ class BlockPrediction:
 
     def with_masks(self, masks: np.ndarray | None) -> "BlockPrediction":
         """Zero the confidence under ``masks`` (N, H, W) bool given at the view resolution (nearest resize to
-        the prediction's (h, w)); the RGB is never masked (reference §3)."""
+        the prediction's (h, w)); the RGB is never masked (the authors' code)."""
         if masks is None or not masks.any():
             return self
         n, h, w = self.conf.shape

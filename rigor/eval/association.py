@@ -1,4 +1,4 @@
-"""Timestamp association of an estimated trajectory to ground truth (reference §10.1).
+"""Timestamp association of an estimated trajectory to ground truth (the authors' code).
 
 For every eligible GT time inside the estimate's time span, the estimate is interpolated linearly per axis
 between its bracketing samples, if they match exactly or are at most ``max_gap_s`` apart. Positions are in

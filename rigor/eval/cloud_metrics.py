@@ -1,4 +1,4 @@
-"""Cloud-to-cloud metrics (reference §10.2 item 4; Tanks-and-Temples conventions): exact nearest-neighbour
+"""Cloud-to-cloud metrics (the authors' code; Tanks-and-Temples conventions): exact nearest-neighbour
 distances both ways, Chamfer-L1 and precision / recall / F-score at thresholds (strictly below)."""
 from __future__ import annotations
 

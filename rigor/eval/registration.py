@@ -1,4 +1,4 @@
-"""Geometry registration of a reconstruction onto the GT cloud (reference §10.2 items 1-2).
+"""Geometry registration of a reconstruction onto the GT cloud (the authors' code).
 
 The trajectory Sim(3) (Umeyama over the associated centres) is the initialiser; a coarse-to-fine,
 scale-adjusting, trimmed point-to-point ICP is proposed on deterministic subsamples and kept only when it

@@ -1,4 +1,4 @@
-"""Region of interest: building footprint from a floor plan x floor/ceiling heights (reference §10.2 item 3;
+"""Region of interest: building footprint from a floor plan x floor/ceiling heights (the authors' code;
 the reference's ROI construction is not public, so this is our own, documented in docs/evaluation.md).
 
 Floor-plan convention: uint8 image, < 128 = wall, >= 128 = free; the bottom-left pixel is world (0, 0);

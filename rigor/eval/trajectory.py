@@ -1,4 +1,4 @@
-"""Trajectory metrics of the paper (reference §10.1): ATE after a rigid SE(3) fit without scale (and,
+"""Trajectory metrics of the paper (the authors' code): ATE after a rigid SE(3) fit without scale (and,
 beside it, after a Sim(3) fit), and RPE over a 10 s horizon in the world frame."""
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 Convention: ``S_a_b = Sim3(s, R, t)`` maps a point x in frame b to frame a as ``x -> s R x + t``.
 Composition ``S_a_b @ S_b_c = S_a_c``. 4x4 form ``[[s R, t], [0, 1]]``. (gtsam's ``Similarity3`` differs:
-convert only in ``rigor/posegraph.py``.)
+convert only in ``rigor/method/graph.py``.)
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ Sources, chosen by :func:`open_capture`:
 - a video file (``.mp4``, ``.avi``, ``.mkv``, ``.mov``): see :mod:`rigor.io.video`.
 
 This is the only place that parses file names: later stages read indices and timestamps from the Capture.
-Every problem is a one-line :class:`CaptureError` naming the file and what is wrong (architecture.md §9).
+Every problem is a one-line :class:`CaptureError` naming the file and what is wrong (docs/architecture.md §9).
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Cache keys and checksums of the artifact store (pure functions, no IO).
 
 A unit's key is the sha256 of canonical JSON over its stage, code version, config section, backend identity
-and input keys (architecture.md §6): never a run id, a path or a clock.
+and input keys (docs/architecture.md §6): never a run id, a path or a clock.
 """
 from __future__ import annotations
 

@@ -1,9 +1,9 @@
 """Sequential block alignment: a robust Sim(3) between adjacent blocks from their shared views.
 
-Paper §3.3 ("confidence-weighted pointmap alignment"); reference §4. Adjacent blocks predict the same
+Paper §3.3 ("confidence-weighted pointmap alignment"); the authors' code. Adjacent blocks predict the same
 shared views, so pixel (i, j) of a shared view is an exact correspondence: its point in the next block's
 frame (source) and in the previous block's frame (target). A weighted similarity fit (scale from the ratio
-of weighted RMS spreads, rotation by Kabsch) is refined by Huber IRLS (both in rigor/sim3_fit.py).
+of weighted RMS spreads, rotation by Kabsch) is refined by Huber IRLS (both in rigor/method/sim3_fit.py).
 ``S_prev_next`` maps the next block's frame into the previous block's frame.
 
 Bad input never raises here: too few valid pixels or non-finite values fall back to aligning the shared
@@ -40,7 +40,7 @@ MIN_POSE_SPREAD = 1e-9  # camera centres closer than this (block units) carry no
 
 def block_correspondences(pred_prev: BlockPrediction, prev: Block, pred_next: BlockPrediction,
                           nxt: Block, cfg: AlignConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixel correspondences of the shared views (reference §4).
+    """Pixel correspondences of the shared views (the authors' code).
 
     Returns ``src`` (M, 3) float64 points in the next block's frame, ``dst`` (M, 3) the same pixels in the
     previous block's frame, ``w`` (M,) = sqrt(conf_prev conf_next). A pixel is used iff both confidences

@@ -1,4 +1,4 @@
-"""Blocks of views and their ownership (paper §3.2; reference §4).
+"""Blocks of views and their ownership (paper §3.2; the authors' code).
 
 Views are numbered globally in capture-major, view-minor order: view id ``g = 4 * pano_index + v``.
 A block covers global views ``[start, stop)``. With N views per block and overlap O (multiples of 4, so no

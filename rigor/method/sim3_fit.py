@@ -1,6 +1,6 @@
-"""Robust similarity fits between corresponding point sets (paper §3.3; reference §4): the weighted
-rms-ratio / Umeyama fit and its Huber IRLS refinement, shared by sequential alignment (rigor/align.py) and
-loop attachment (rigor/verify.py).
+"""Robust similarity fits between corresponding point sets (paper §3.3; the authors' code): the weighted
+rms-ratio / Umeyama fit and its Huber IRLS refinement, shared by sequential alignment (rigor/method/align.py) and
+loop attachment (rigor/method/loops/verify.py).
 
 ``src``/``dst`` are (M, 3) points with ``dst ≈ s R src + t``; internally the IRLS works on (3, M) copies
 (contiguous rows keep numpy's reductions fast) and writes every 3-term sum in the order of
@@ -20,7 +20,7 @@ from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3, umeyama
 from rigor.geometry.so3 import rotation_angle_deg
 
-ROTATION_STEP_TOL_DEG = 0.1  # IRLS parameter-step convergence: rotation change below this (reference §4)
+ROTATION_STEP_TOL_DEG = 0.1  # IRLS parameter-step convergence: rotation change below this (the authors' code)
 
 
 class AlignmentError(RigorError):
@@ -46,7 +46,7 @@ def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,
                   estimator: Literal["rms_ratio", "umeyama"] = "rms_ratio") -> Sim3:
     """Weighted similarity with ``dst ≈ s R src + t``.
 
-    ``src``, ``dst``: (M, 3) float, ``w``: (M,) >= 0. ``rms_ratio`` (reference §4, default): ``s`` = ratio of
+    ``src``, ``dst``: (M, 3) float, ``w``: (M,) >= 0. ``rms_ratio`` (the authors' code, default): ``s`` = ratio of
     the weighted RMS spreads about the weighted means, then Kabsch rotation of the scaled centred source
     onto the centred target. ``umeyama``: the least-squares scale (rigor.geometry.sim3.umeyama).
     Raises :class:`AlignmentError` on zero/non-finite weight or a source without spread.
@@ -117,7 +117,7 @@ def _huber_energy(r: np.ndarray, wn: np.ndarray, delta: float) -> float:
 
 
 def irls_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray, cfg: AlignConfig) -> AlignResult:
-    """Huber IRLS around :func:`weighted_sim3` (reference §4: delta, max_iters, tol).
+    """Huber IRLS around :func:`weighted_sim3` (the authors' code: delta, max_iters, tol).
 
     Each iteration reweights by ``h = 1`` if ``r <= delta`` else ``delta / r`` and refits. It stops when
     the step is tiny (``|ds| + |dt| < tol`` and rotation change < 0.1°) or the Huber energy changes by less

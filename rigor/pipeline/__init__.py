@@ -1,4 +1,4 @@
-"""The method as a recipe of cached stage units (architecture.md §2, §6).
+"""The method as a recipe of cached stage units (docs/architecture.md §2, §6).
 
 ``units_front.py`` (render, predict), ``units_loops.py`` (describe, retrieve, joint, verify), ``units_back.py``
 (align, repair, graph, fuse) and ``units_eval.py`` hold one function per stage unit: a content key from the

@@ -1,4 +1,4 @@
-"""The stage units of one reconstruction (architecture.md §2): render and predict, and the view helpers the
+"""The stage units of one reconstruction (docs/architecture.md §2): render and predict, and the view helpers the
 loop units share. Each unit: a content key from its stage's declaration (rigor/pipeline/stage_keys.py:
 version, the config sections it reads, the backend identity, its inputs' keys); then compute-or-reuse.
 

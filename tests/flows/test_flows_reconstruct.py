@@ -1,6 +1,6 @@
 """The reconstruction flow end to end on a small loop capture: determinism across output directories and
 stores, reuse of every unit on a second identical run, and which units a config change re-executes
-(architecture.md §6: a unit's key = stage, version, its own config section, backend identity, input keys)."""
+(docs/architecture.md §6: a unit's key = stage, version, its own config section, backend identity, input keys)."""
 from __future__ import annotations
 
 import csv

@@ -1,6 +1,6 @@
 """Resume and self-repair: a run killed with SIGKILL during the block predictions resumes from the blocks it
 finished, and a corrupted artifact is detected and recomputed; in both cases the outputs are byte-identical
-to an uninterrupted run in another directory (architecture.md §6)."""
+to an uninterrupted run in another directory (docs/architecture.md §6)."""
 from __future__ import annotations
 
 import json

@@ -1,4 +1,4 @@
-"""rigor.io.readers / rigor.io.video: every capture source and every bad-input rule (architecture.md §9)."""
+"""rigor.io.readers / rigor.io.video: every capture source and every bad-input rule (docs/architecture.md §9)."""
 import math
 
 import cv2

@@ -1,4 +1,4 @@
-"""Sequential block alignment (rigor/align.py; reference §4)."""
+"""Sequential block alignment (rigor/method/align.py; the authors' code)."""
 from __future__ import annotations
 
 import json

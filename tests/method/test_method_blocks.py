@@ -1,4 +1,4 @@
-"""Blocks and ownership (rigor/blocks.py; reference §4, §11 ownership tests)."""
+"""Blocks and ownership (rigor/method/blocks.py; the authors' ownership rules)."""
 from __future__ import annotations
 
 import pytest

@@ -1,4 +1,4 @@
-"""Virtual-rig fitting, overlap validation and repair (rigor/rig.py, rigor/rig_overlap.py; reference §5, §11)."""
+"""Virtual-rig fitting, overlap validation and repair (rigor/method/repair/)."""
 from __future__ import annotations
 
 import json

@@ -81,7 +81,7 @@ def test_weighted_sim3_recovers_a_known_similarity_and_its_residuals():
     np.testing.assert_allclose(S.t, t_true, atol=1e-12)
     noisy = dst + 0.01 * rng.normal(size=dst.shape)
     S = weighted_sim3(src, noisy, w)
-    # rms_ratio scale (reference §5): sqrt of the ratio of weighted spreads about the weighted centroids
+    # rms_ratio scale (the authors' code): sqrt of the ratio of weighted spreads about the weighted centroids
     wn = w / w.sum()
     spread = lambda x: wn @ ((x - wn @ x) ** 2).sum(axis=1)  # noqa: E731
     assert abs(S.s - np.sqrt(spread(noisy) / spread(src))) < 1e-12

@@ -1,5 +1,5 @@
 """End to end through `rigor run` / `rigor demo`: exactness with a perfect predictor, outputs, bad input,
-predictor failures (architecture.md §7, §9)."""
+predictor failures (docs/architecture.md §7, §9)."""
 import json
 import shutil
 

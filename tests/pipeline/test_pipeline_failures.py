@@ -1,5 +1,5 @@
 """Predictor failures give a clear error or a logged, reported skip, never a silent wrong result
-(architecture.md §9); earlier results are never overwritten by a failed run."""
+(docs/architecture.md §9); earlier results are never overwritten by a failed run."""
 import json
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""Voxel-occupancy cleanup of the fused cloud (paper §3.5 "5 cm occupancy-support cleanup"; reference §9).
+"""Voxel-occupancy cleanup of the fused cloud (paper §3.5 "5 cm occupancy-support cleanup"; the authors' code).
 
 Voxel index ``floor(p / voxel)``. A voxel is kept iff it holds ``>= min_points`` points and at least
 ``min_neighbors`` occupied voxels lie in its 3x3x3 neighbourhood (26-connectivity, counting itself).

@@ -1,4 +1,4 @@
-"""Owner-point fusion (paper §3.5; reference §3 and §9) and streaming accumulation to disk.
+"""Owner-point fusion (paper §3.5; the authors' code) and streaming accumulation to disk.
 
 Per block: the confidence threshold is ``coef x mean(conf)`` over the **whole** block (all views, masked
 zeros included), applied to the views the block owns only (each global view has exactly one owner, so no

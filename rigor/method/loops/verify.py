@@ -1,4 +1,4 @@
-"""Joint loop verification (paper §3.5; reference §7): attach each side of one joint prediction to its
+"""Joint loop verification (paper §3.5; the authors' code): attach each side of one joint prediction to its
 block, form the loop measurement, gate it.
 
 A joint prediction covers the views of window a then window b in one frame J. ``H_a = S_a_J`` maps J into

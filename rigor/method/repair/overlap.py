@@ -1,4 +1,4 @@
-"""Overlap validation of a rig repair (paper §3.3, last paragraph; reference §5 "overlap validation").
+"""Overlap validation of a rig repair (paper §3.3, last paragraph; the authors' code).
 
 Adjacent views (yaw 90° apart, hfov a little over 90°) see a thin common strip. Samples of that strip are
 matched by their *nominal* rig directions ``Q_v normalize(K_v^-1 p)`` (mutual nearest neighbours within a

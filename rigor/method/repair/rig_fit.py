@@ -1,4 +1,4 @@
-"""Virtual-rig fitting and validated single-view repair (paper §3.3, eq. 2-3; reference §5).
+"""Virtual-rig fitting and validated single-view repair (paper §3.3, eq. 2-3; the authors' code).
 
 The four views of a panorama share an optical centre and have known relative rotations ``Q_v``
 (rigor.geometry.views.view_rotation), so a predictor's camera-to-block poses should satisfy
@@ -191,7 +191,7 @@ class RepairResult:
 
     @property
     def acceptance_ratio(self) -> float:
-        """Accepted (3- or 4-view fit) / max(eligible, 1); 0 with no eligible panorama (reference §5)."""
+        """Accepted (3- or 4-view fit) / max(eligible, 1); 0 with no eligible panorama (the authors' code)."""
         return self.n_accepted / max(self.n_eligible, 1)
 
     def rows(self) -> list[dict]:

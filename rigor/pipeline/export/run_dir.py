@@ -1,4 +1,4 @@
-"""Write the run directory (architecture.md §7) from the units' typed results, atomically: everything goes to
+"""Write the run directory (docs/architecture.md §7) from the units' typed results, atomically: everything goes to
 ``OUT/reconstruction.partial`` first and replaces ``OUT/reconstruction`` only when complete."""
 from __future__ import annotations
 
