@@ -1,5 +1,5 @@
 """Config sections of the method's stages. Defaults are the paper's settings (the ``paper`` preset);
-the reference code's thresholds are in ``shared/reference/rigor-reference-implementation.md``."""
+where a default departs from the authors' code, ``docs/method.md`` says so."""
 from __future__ import annotations
 
 from typing import Literal

@@ -1,5 +1,5 @@
-"""Evaluation settings. Defaults are the paper's protocol and its reference code
-(``shared/reference/rigor-reference-implementation.md`` §10); see ``docs/evaluation.md``."""
+"""Evaluation settings. Defaults are the paper's protocol as the authors' code
+evaluates it; see ``docs/evaluation.md``."""
 from __future__ import annotations
 
 from pydantic import Field
