@@ -3,7 +3,7 @@
 Nothing here downloads. A missing checkpoint raises :class:`WeightsMissingError` with the one message
 format of :func:`missing_weights_message`: the files expected, their sha256 (where the published file is
 known), where to get them and the config key to set. Only 8-hex-digit prefixes of the published sha256 are
-known to us (from the published model cards), so verification compares prefixes; the full digest of what was loaded
+known to us, so verification compares prefixes; the full digest of what was loaded
 enters the backend ``identity`` (and so every cache key).
 """
 from __future__ import annotations
