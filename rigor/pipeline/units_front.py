@@ -14,6 +14,7 @@ import numpy as np
 
 import rigor.method.render as render_stage
 from rigor.core.prediction import BlockPrediction, ViewInput
+from rigor.geometry.views import N_VIEWS
 from rigor.io.capture import load_gt_mask
 from rigor.io.images import read_equirect
 from rigor.io.store import ArtifactRef
@@ -39,7 +40,7 @@ def n_chunks(ctx: RunContext) -> int:
 
 def blocks_of(ctx: RunContext) -> list[Block]:
     """The run's blocks over its 4 P views (``cfg.blocks``: size and overlap in views)."""
-    return make_blocks(4 * ctx.capture.n_panoramas, ctx.cfg.blocks.size_views, ctx.cfg.blocks.overlap_views)
+    return make_blocks(N_VIEWS * ctx.capture.n_panoramas, ctx.cfg.blocks.size_views, ctx.cfg.blocks.overlap_views)
 
 
 def pano_key(ctx: RunContext, index: int) -> str:
@@ -72,7 +73,7 @@ def render_chunk(ctx: RunContext, c: int) -> ArtifactRef:
             gt = None
             if ctx.capture.ground_truth is not None:
                 gt = equirect_mask_to_views(load_gt_mask(ctx.capture, pano.index), cfg)
-            inputs = [ViewInput(v[j], i, j, pano.timestamp_s, None if gt is None else gt[j]) for j in range(4)]
+            inputs = [ViewInput(v[j], i, j, pano.timestamp_s, None if gt is None else gt[j]) for j in range(N_VIEWS)]
             views.append(v)
             masks.append(ctx.masker.mask(inputs))
         arrays = {"views": np.stack(views), "masks": np.stack(masks).astype(bool)}
@@ -86,7 +87,7 @@ def load_views(ctx: RunContext, render_refs: list[ArtifactRef], view_ids: list[i
     cache: dict[int, dict] = {}
     images, masks = [], []
     for g in view_ids:
-        p, v = divmod(g, 4)
+        p, v = divmod(g, N_VIEWS)
         c = p // PANOS_PER_CHUNK
         if c not in cache:
             cache[c], _ = ctx.store.read(render_refs[c])
@@ -100,14 +101,14 @@ def view_inputs(ctx: RunContext, images: np.ndarray, view_ids: list[int]) -> lis
     and timestamp (seconds)."""
     out = []
     for img, g in zip(images, view_ids):
-        p, v = divmod(g, 4)
+        p, v = divmod(g, N_VIEWS)
         out.append(ViewInput(img, p, v, ctx.capture.panoramas[p].timestamp_s))
     return out
 
 
 def chunks_of_views(view_ids) -> list[int]:
     """Sorted render-chunk indices that hold the global views ``view_ids``."""
-    return sorted({(g // 4) // PANOS_PER_CHUNK for g in view_ids})
+    return sorted({(g // N_VIEWS) // PANOS_PER_CHUNK for g in view_ids})
 
 
 def predict_views(ctx: RunContext, render_refs: list[ArtifactRef], view_ids: list[int]) -> BlockPrediction:

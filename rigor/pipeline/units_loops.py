@@ -8,6 +8,7 @@ import numpy as np
 import rigor.method.loops.retrieval as retrieve_stage
 import rigor.method.loops.verify as verify_stage
 from rigor.core.records import from_json, to_json
+from rigor.geometry.views import N_VIEWS
 from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.loops.jobs import LoopJob, loop_jobs
@@ -35,7 +36,7 @@ def describe_chunk(ctx: RunContext, c: int, render_ref: ArtifactRef) -> Artifact
         arrays, _ = ctx.store.read(render_ref)
         v = arrays["views"]
         desc = ctx.descriptor.describe(v.reshape((-1,) + v.shape[2:])).astype(np.float32)
-        return {"desc": desc.reshape(v.shape[0], 4, -1)}, {}, {"panoramas": int(v.shape[0]), "dim": int(desc.shape[1])}
+        return {"desc": desc.reshape(v.shape[0], N_VIEWS, -1)}, {}, {"panoramas": int(v.shape[0]), "dim": int(desc.shape[1])}
 
     return ctx.unit(f"describe/chunk-{c:04d}", "describe", "descriptors", key, compute)
 

@@ -15,6 +15,7 @@ import numpy as np
 from rigor.core.numerics import finite_or_none
 from rigor.core.records import to_json
 from rigor.geometry.sim3 import Sim3
+from rigor.geometry.views import N_VIEWS
 from rigor.geometry.so3 import proj_so3
 from rigor.geometry.views import view_rotations
 from rigor.io.capture import Capture
@@ -52,13 +53,13 @@ def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: 
               header="timestamp tx ty tz qx qy qz qw  (rig centre + base orientation, T_world_pano)")
     if suffix:
         return
-    write_tum(out / "views.tum", Trajectory(np.repeat(ts, 4), T_views),
+    write_tum(out / "views.tum", Trajectory(np.repeat(ts, N_VIEWS), T_views),
               header="timestamp tx ty tz qx qy qz qw  (one row per view, names in views.csv)")
     with open(out / "views.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["row", "pano_index", "view_index", "timestamp_s", "name"])
         for g in range(len(T_views)):
-            p, v = divmod(g, 4)
+            p, v = divmod(g, N_VIEWS)
             w.writerow([g, p, v, repr(float(ts[p])), f"{p:06d}_v{v:02d}"])
     np.savetxt(out / "camera_poses.txt", T_views.reshape(-1, 16), fmt="%.9g")
     np.savetxt(out / "intrinsic.txt", np.stack([K_views[:, 0, 0], K_views[:, 1, 1], K_views[:, 0, 2],

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from rigor.core.records import to_json
+from rigor.geometry.views import N_VIEWS
 from rigor.io.ply import write_ply
 from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
@@ -53,7 +54,7 @@ def collect_results(ctx: RunContext, blocks: list[Block], pred_refs: list[Artifa
                     repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef,
                     cands: list[LoopCandidate], verify_refs: list[ArtifactRef]) -> RunResults:
     """Read every unit's typed result from the store (``cands``: the retrieved candidates, best first)."""
-    K_views = np.empty((4 * ctx.capture.n_panoramas, 3, 3))
+    K_views = np.empty((N_VIEWS * ctx.capture.n_panoramas, 3, 3))
     for b, ref in zip(blocks, pred_refs):
         K = load_prediction(ctx, ref).K
         K_views[b.own_start:b.own_stop] = K[b.own_start - b.start:b.own_stop - b.start]
