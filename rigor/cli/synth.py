@@ -13,15 +13,22 @@ def add_parser(sub) -> None:
                                    "person masks and point cloud.")
     p.add_argument("--out", required=True, type=Path, help="new or empty output folder")
     p.add_argument("--world", choices=("loop", "floorplan"), default="loop", help="world kind (default loop)")
+    p.add_argument("--walk", choices=("loop", "trajectory", "tour"), default=None,
+                   help="the walk: the loop world's ring, a TUM --trajectory, or a tour through the --floorplan "
+                        "(default: trajectory when --trajectory is given, else loop)")
+    p.add_argument("--length-m", type=float, default=None, help="metres a tour walks (needed by --walk tour)")
+    p.add_argument("--revisits", type=int, default=0,
+                   help="returns of a tour to places passed >= 45 m earlier, at another heading (default 0)")
     p.add_argument("--panoramas", type=int, default=None,
-                   help="number of panoramas (default 120 for loop; all of the walk for --trajectory)")
+                   help="number of panoramas (default 120 for loop; all of the walk for --trajectory; a tour's "
+                        "follows from --length-m)")
     p.add_argument("--size", default="1024x512", help="panorama size WxH, W = 2 H (default 1024x512)")
     p.add_argument("--rate-hz", type=float, default=3.0, help="capture rate in Hz (default 3)")
-    p.add_argument("--trajectory", type=Path, default=None, help="TUM walk to follow (needed by floorplan)")
+    p.add_argument("--trajectory", type=Path, default=None, help="TUM walk to follow (--walk trajectory)")
     p.add_argument("--floorplan", type=Path, default=None, help="binary floor-plan PNG (0 = wall)")
     p.add_argument("--floorplan-resolution-m", type=float, default=0.01, help="metres per plan pixel")
     p.add_argument("--people", type=int, default=0, help="number of walking people (default 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of textures, sway and people (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of textures, sway, people and tours (default 0)")
     p.set_defaults(func=run)
 
 
@@ -44,8 +51,11 @@ def run(args) -> int:
     cap = synthesize_capture(args.out, world=args.world, n_panoramas=args.panoramas, size=parse_size(args.size),
                              rate_hz=args.rate_hz, trajectory_tum=args.trajectory, floorplan=args.floorplan,
                              floorplan_resolution_m=args.floorplan_resolution_m, people=args.people,
-                             seed=args.seed)
+                             seed=args.seed, walk=args.walk, length_m=args.length_m, revisits=args.revisits)
     w, h = cap.equirect_size
-    print(f"rigor synth: {cap.n_panoramas} panoramas {w}x{h} of the {args.world} world "
-          f"(seed {args.seed}, {args.people} people) -> {args.out} in {time.perf_counter() - t0:.1f} s")
+    walk = cap.ground_truth.world["synth"]["walk"]
+    tour = cap.ground_truth.world.get("tour")
+    what = f"a {tour['walked_m']:.0f} m tour, {tour['revisits']} revisits" if tour else f"walk {walk}"
+    print(f"rigor synth: {cap.n_panoramas} panoramas {w}x{h} of the {args.world} world ({what}; "
+          f"seed {args.seed}, {args.people} people) -> {args.out} in {time.perf_counter() - t0:.1f} s")
     return 0

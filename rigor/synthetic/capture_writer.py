@@ -31,38 +31,75 @@ from rigor.synthetic.floorplan import floorplan_world_params
 from rigor.synthetic.gtcloud import SeenVoxels, gt_cloud
 from rigor.synthetic.loopworld import loop_world_params
 from rigor.synthetic.raycast import Renderer, equirect_dirs_flat, rotate_dirs
+from rigor.synthetic.tours import tour_walk
 from rigor.synthetic.trajectories import Walk, loop_walk, tum_walk
 from rigor.synthetic.worlds import world_from_params
 
 log = logging.getLogger(__name__)
 VIS_WIDTH = 1024  # visibility rays for the GT cloud are never coarser than a 1024 x 512 equirect
+WALKS = ("loop", "trajectory", "tour")
 
 
 def plan_capture(*, world: str, n_panoramas: int | None, rate_hz: float, trajectory_tum: str | Path | None,
                  floorplan: str | Path | None, floorplan_resolution_m: float, people: int,
-                 seed: int) -> tuple[Walk, dict[str, Any]]:
-    """The walk and the world parameters of a capture (pure: nothing is rendered or written)."""
+                 seed: int, walk: str | None = None, length_m: float | None = None,
+                 revisits: int = 0) -> tuple[Walk, dict[str, Any]]:
+    """The walk and the world parameters of a capture (pure: nothing is rendered or written).
+
+    ``walk``: "loop" (the loop world's ring), "trajectory" (``trajectory_tum``) or "tour" (a walking tour of
+    ``length_m`` through ``floorplan`` with ``revisits``, :mod:`rigor.synthetic.tours`); None = "trajectory"
+    when a TUM file is given, else "loop". A tour's record goes into the world parameters as ``tour``.
+    """
     if not rate_hz > 0:
         raise ConfigError(f"--rate-hz must be > 0, got {rate_hz}")
     if n_panoramas is not None and n_panoramas < 2:
         raise ConfigError(f"--panoramas must be at least 2, got {n_panoramas}")
     if people < 0:
         raise ConfigError(f"--people must be >= 0, got {people}")
+    kind = walk or ("trajectory" if trajectory_tum else "loop")
+    _check_walk(world, kind, trajectory_tum, floorplan, n_panoramas, length_m)
+    tour = None
     if world == "loop":
         n = 120 if n_panoramas is None else int(n_panoramas)
         params = loop_world_params(n, rate_hz, people, seed)
-        walk = tum_walk(trajectory_tum, rate_hz, n) if trajectory_tum else loop_walk(params, n, rate_hz, seed)
-    elif world == "floorplan":
-        if floorplan is None or trajectory_tum is None:
-            raise ConfigError("the floorplan world needs --floorplan PNG and --trajectory TUM (the walk)")
-        walk = tum_walk(trajectory_tum, rate_hz, n_panoramas)
-        params = floorplan_world_params(floorplan, floorplan_resolution_m, walk.T_world_pano[:, :3, 3],
-                                        people=people, seed=seed)
+        walk_ = (tum_walk(trajectory_tum, rate_hz, n) if kind == "trajectory"
+                 else loop_walk(params, n, rate_hz, seed))
     else:
+        if kind == "tour":
+            tour = tour_walk(floorplan, floorplan_resolution_m, float(length_m), rate_hz, revisits, seed)
+            walk_ = tour.walk
+        else:
+            walk_ = tum_walk(trajectory_tum, rate_hz, n_panoramas)
+        params = floorplan_world_params(floorplan, floorplan_resolution_m, walk_.T_world_pano[:, :3, 3],
+                                        people=people, seed=seed)
+    if tour is not None:
+        params["tour"] = tour.params
+    if len(walk_) < 2:
+        raise ConfigError(f"the walk has {len(walk_)} panorama(s); a capture needs at least 2")
+    return walk_, params
+
+
+def _check_walk(world: str, kind: str, trajectory_tum, floorplan, n_panoramas, length_m) -> None:
+    """Refuse combinations of world and walk that do not make a capture, saying what to give instead."""
+    if world not in ("loop", "floorplan"):
         raise ConfigError(f"unknown world {world!r}; use 'loop' or 'floorplan'")
-    if len(walk) < 2:
-        raise ConfigError(f"the walk has {len(walk)} panorama(s); a capture needs at least 2")
-    return walk, params
+    if kind not in WALKS:
+        raise ConfigError(f"unknown walk {kind!r}; use one of {', '.join(WALKS)}")
+    if kind == "trajectory" and trajectory_tum is None:
+        raise ConfigError("--walk trajectory needs --trajectory TUM (the walk to follow)")
+    if world == "floorplan" and floorplan is None:
+        raise ConfigError("the floorplan world needs --floorplan PNG (and --trajectory TUM or --walk tour)")
+    if world == "floorplan" and kind == "loop":
+        raise ConfigError("the floorplan world needs --trajectory TUM (the walk) or --walk tour --length-m L")
+    if kind == "tour":
+        if world != "floorplan":
+            raise ConfigError("--walk tour walks through a floor plan: add --world floorplan --floorplan PNG")
+        if length_m is None:
+            raise ConfigError("--walk tour needs --length-m L (metres to walk, e.g. 150)")
+        if n_panoramas is not None:
+            raise ConfigError("a tour stops at --length-m; drop --panoramas (the count follows from the length)")
+        if trajectory_tum is not None:
+            raise ConfigError("--walk tour plans its own walk; drop --trajectory")
 
 
 def check_out_dir(out: Path) -> None:
@@ -75,16 +112,20 @@ def check_out_dir(out: Path) -> None:
 
 
 def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan"] = "loop",
-                       n_panoramas: int | None = 120, size: tuple[int, int] = (1024, 512),
+                       n_panoramas: int | None = None, size: tuple[int, int] = (1024, 512),
                        rate_hz: float = 3.0, trajectory_tum: str | Path | None = None,
                        floorplan: str | Path | None = None, floorplan_resolution_m: float = 0.01,
-                       people: int = 0, seed: int = 0, gt_vis_width: int = VIS_WIDTH) -> Capture:
+                       people: int = 0, seed: int = 0, gt_vis_width: int = VIS_WIDTH, walk: str | None = None,
+                       length_m: float | None = None, revisits: int = 0) -> Capture:
     """Render a synthetic capture into ``out_dir`` (new or empty) and return its :class:`Capture`.
 
     ``size`` = (W, H) of the panoramas, W = 2 H. ``n_panoramas`` None = 120 (loop) or every sample of the
-    TUM walk. For ``world="floorplan"`` both ``floorplan`` (PNG) and ``trajectory_tum`` are required.
+    TUM walk (a tour's count follows from its length and refuses ``n_panoramas``). ``world="floorplan"``
+    needs ``floorplan`` (PNG) and either ``trajectory_tum`` or ``walk="tour"`` with ``length_m`` (and
+    ``revisits``); see :func:`plan_capture`.
     ``gt_vis_width``: narrowest equirect whose rays decide which surfaces the GT cloud holds (tests lower it).
     """
+    walk_kind = walk
     width, height = (int(x) for x in size)
     if width != 2 * height or height < 8:
         raise ConfigError(f"panorama size {width}x{height} is not 2:1 (W = 2 H, H >= 8)")
@@ -92,9 +133,13 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
     check_out_dir(out)
     walk, params = plan_capture(world=world, n_panoramas=n_panoramas, rate_hz=rate_hz,
                                 trajectory_tum=trajectory_tum, floorplan=floorplan,
-                                floorplan_resolution_m=floorplan_resolution_m, people=people, seed=seed)
+                                floorplan_resolution_m=floorplan_resolution_m, people=people, seed=seed,
+                                walk=walk_kind, length_m=length_m, revisits=revisits)
     params["synth"] = {"world": world, "n_panoramas": len(walk), "size": [width, height], "rate_hz": rate_hz,
-                       "trajectory_tum": str(trajectory_tum) if trajectory_tum else None, "seed": int(seed)}
+                       "trajectory_tum": str(trajectory_tum) if trajectory_tum else None, "seed": int(seed),
+                       "walk": walk_kind or ("trajectory" if trajectory_tum else "loop")}
+    if "tour" in params:
+        params["synth"].update(length_m=float(length_m), revisits=int(revisits))
     renderer = Renderer(world_from_params(params))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
