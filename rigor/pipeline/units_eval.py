@@ -28,6 +28,20 @@ def file_digest(path: Path) -> str:
     return h.hexdigest()
 
 
+def floorplan_of(world: dict) -> tuple[str | None, float]:
+    """The floor plan (PNG path) and its resolution (m/px) that a synthetic capture's world was built from,
+    for the evaluation's floor-plan ROI: ``(None, 0.01)`` for other worlds, and when the plan file is no
+    longer where the capture recorded it (then with a warning: the metrics are computed without the ROI).
+    Floor-plan worlds record ``kind: floorplan``, ``plan`` and ``resolution_m`` (rigor.synthetic.floorplan)."""
+    if world.get("kind") != "floorplan" or not world.get("plan"):
+        return None, 0.01
+    plan, res = str(world["plan"]), float(world.get("resolution_m", 0.01))
+    if not Path(plan).is_file():
+        log.warning("the capture's floor plan %s is not there: evaluating without the floor-plan ROI", plan)
+        return None, res
+    return plan, res
+
+
 def evaluate_against_capture(ctx: RunContext) -> dict | None:
     """Evaluate unit: metrics of ``OUT/reconstruction/`` against the capture's own ground truth.
 
@@ -40,9 +54,7 @@ def evaluate_against_capture(ctx: RunContext) -> dict | None:
         return None
     from rigor.eval.evaluate import evaluate_run, to_strict_json
 
-    world = gt.world or {}
-    plan = world.get("floorplan")
-    res = world.get("floorplan_resolution_m", 0.01)
+    plan, res = floorplan_of(gt.world or {})
     rec = ctx.out_dir / "reconstruction"
     inputs = [file_digest(rec / f) for f in RUN_FILES]
     inputs += [file_digest(ctx.capture.gt_path(gt.trajectory)), file_digest(ctx.capture.gt_path(gt.cloud))]
