@@ -30,7 +30,9 @@ class AlignmentError(RigorError):
 class AlignResult:
     """Outcome of aligning two blocks. ``S`` maps the source (next block) frame into the target
     (previous block) frame; ``mean_error_m`` is the plain mean residual ``|dst - S src|`` over the used
-    points (block units, about metres), NaN where nothing was measured."""
+    points (block units, about metres), NaN where nothing was measured; ``spread_m`` the weighted RMS
+    distance of the target points from their weighted centroid (the fit's lever arm; the pose graph's
+    information model), NaN where unknown."""
 
     S: Sim3
     mean_error_m: float
@@ -39,12 +41,14 @@ class AlignResult:
     method: Literal["points", "poses", "identity"]
     ok: bool
     reason: str
+    spread_m: float = math.nan
 
     def to_json(self) -> dict:
         err = self.mean_error_m if math.isfinite(self.mean_error_m) else None
+        spread = self.spread_m if math.isfinite(self.spread_m) else None
         return {"S": self.S.to_json(), "mean_error_m": err, "n_points": int(self.n_points),
                 "iterations": int(self.iterations), "method": self.method, "ok": bool(self.ok),
-                "reason": self.reason}
+                "reason": self.reason, "spread_m": spread}
 
 
 def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,
@@ -171,4 +175,6 @@ def irls_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray, cfg: AlignConfig)
             best_S, best_E, best_r = S, E, r
         if converged:
             break
-    return AlignResult(best_S, float(best_r.mean()), len(src), iters, "points", True, "")
+    mu_d = dst_t @ wn
+    spread = math.sqrt(float(wn @ _sq_norms(dst_t - mu_d[:, None])))
+    return AlignResult(best_S, float(best_r.mean()), len(src), iters, "points", True, "", spread)
