@@ -49,6 +49,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     # RIGOR without rig repair (paper Table 3): accepted rig corrections update neither the blocks nor the
     # joint loop predictions; everything else as paper.
     "no-repair": {"repair": {"action": "detect", "repair_loop_predictions": False}},
+    # RIGOR with the reference's pose graph (reference §8): unit weights on every residual component, no
+    # robust kernel, no loop consistency check, no pruning (issue 15's ablation of the graph).
+    "paper-reference-graph": {"graph": {"weights": "unit", "robust_loss": "none", "consistency": False,
+                                        "prune": False}},
 }
 
 

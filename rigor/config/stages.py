@@ -95,13 +95,74 @@ class VerifyConfig(Section):
         "(false = reference: every view)")
 
 
+class GraphInformationConfig(Section):
+    """Per-edge sigmas of ``graph.weights: information`` (docs/method.md, "Pose graph"). Floors are per axis,
+    set from the simulator's sequential edges against the ground-truth relative transforms (default noise,
+    fast sizes, 1.5 m block steps): loop world, 28 edges: rotation std 0.33/0.40/0.18 deg per axis with a
+    -0.23 deg mean about the up axis, translation std 0.010-0.013 m, log-scale std 0.007 with a 0.004 mean;
+    Hilti floor-2 plan walk, 58 edges: rotation std 0.49/0.48/0.28 deg with a -0.28 deg mean, translation std
+    0.018-0.027 m (fit residuals 3x those of the loop world), log-scale 0.008 with a 0.003 mean. Loops (the
+    loop world's two true ones): 0.7-1.3 deg, 0.055-0.063 m, log-scale 0.003-0.009."""
+
+    seq_rot_deg: float = Field(
+        0.4, gt=0, description="sequential edge: rotation floor per axis (independent part), deg")
+    seq_trans_m: float = Field(
+        0.01, gt=0, description="sequential edge: translation floor per axis (independent part), m")
+    seq_log_scale: float = Field(0.007, gt=0, description="sequential edge: log-scale floor (independent part)")
+    seq_bias_rot_deg: float = Field(
+        0.25, ge=0, description="sequential edge: systematic rotation error per axis, the same on every edge "
+        "(adds to the edge's sigma; fully correlated along the chain in the consistency check), deg")
+    seq_bias_trans_m: float = Field(
+        0.005, ge=0, description="sequential edge: systematic translation error per axis, m")
+    seq_bias_log_scale: float = Field(0.004, ge=0, description="sequential edge: systematic log-scale error")
+    loop_rot_deg: float = Field(0.7, gt=0, description="loop edge: rotation floor per axis, deg")
+    loop_trans_m: float = Field(0.035, gt=0, description="loop edge: translation floor per axis, m")
+    loop_log_scale: float = Field(0.01, gt=0, description="loop edge: log-scale floor")
+    effective_points_max: int = Field(
+        256, ge=1, description="cap on the number of independent points of a fit (depth errors are spatially "
+        "correlated): the fit term is mean residual / sqrt(min(n_points, this)), points")
+    nominal_spread_m: float = Field(
+        3.0, gt=0, description="RMS spread of the shared points about their centroid assumed where a fit does not "
+        "report it (loop attachments), m")
+    bridged_factor: float = Field(
+        50.0, ge=1, description="every sigma of a sequential edge without a point fit (bridged) is multiplied by this")
+
+
 class GraphConfig(Section):
+    weights: Literal["unit", "information"] = Field(
+        "information", description="information: per-edge sigmas from the alignment and attachment residuals "
+        "(graph.information); unit: the reference's isotropic sigmas sequential_sigma / loop_sigma")
     fix_scale: bool = Field(False, description="true keeps every block's scale (SE(3)-like graph)")
-    sequential_sigma: float = Field(1.0, gt=0, description="isotropic sigma of sequential edges")
-    loop_sigma: float = Field(1.0, gt=0, description="isotropic sigma of loop edges")
-    robust_loss: Literal["none", "huber", "cauchy"] = Field("none", description="kernel on loop edges")
-    robust_k: float = Field(1.345, gt=0, description="robust kernel width")
-    max_iters: int = Field(100, ge=1, description="Levenberg-Marquardt iterations")
+    metric_scale_sigma_log: float = Field(
+        0.0, ge=0, description="> 0: every block is metric up to this log-scale sigma (a prior on each node's "
+        "scale), so a loop-closed walk takes the blocks' average scale instead of block 0's; 0 = off (the "
+        "reference: the world has block 0's scale)")
+    sequential_sigma: float = Field(
+        1.0, gt=0, description="weights=unit: isotropic sigma of sequential edges (rad, m, log-scale alike)")
+    loop_sigma: float = Field(
+        1.0, gt=0, description="weights=unit: isotropic sigma of loop edges (rad, m, log-scale alike)")
+    information: GraphInformationConfig = Field(
+        default_factory=GraphInformationConfig, description="per-edge sigmas of weights=information")
+    robust_loss: Literal["none", "huber", "cauchy"] = Field("cauchy", description="kernel on loop edges")
+    robust_k: float = Field(
+        3.75, gt=0, description="robust kernel width on a loop's whitened residual norm (Mahalanobis distance, "
+        "sigmas); 3.75 = sqrt of the 95 % chi-square quantile of 7 degrees of freedom")
+    consistency: bool = Field(
+        True, description="before the solve keep the largest set of pairwise consistent loops (PCM)")
+    consistency_chain: bool = Field(
+        True, description="a loop must also be consistent with the sequential chain alone")
+    consistency_quantile: float = Field(
+        0.999, gt=0, lt=1, description="chi-square quantile (7 degrees of freedom) of the consistency tests "
+        "(0.999: 24.3)")
+    max_clique_exact_loops: int = Field(
+        25, ge=1, description="maximum consistent set found exactly up to this many candidate loops, greedily above")
+    prune: bool = Field(True, description="after the solve drop the loop with the largest residual above the bound "
+                        "and solve again")
+    prune_quantile: float = Field(
+        0.999, gt=0, lt=1, description="prune bound: chi-square quantile (7 degrees of freedom) of a loop's "
+        "whitened squared residual")
+    prune_max_rounds: int = Field(10, ge=1, description="most loops dropped by pruning (one per solve)")
+    max_iters: int = Field(100, ge=1, description="Levenberg-Marquardt iterations per solve")
 
 
 class FusionConfig(Section):
