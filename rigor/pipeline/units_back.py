@@ -15,6 +15,7 @@ from rigor.pipeline.context import RunContext
 from rigor.pipeline.units_loops import read_verification
 from rigor.pipeline.units_front import VERSIONS, cfg_json, load_prediction
 from rigor.method.graph import LoopEdge, optimize_pose_graph
+from rigor.method.graph_information import AlignEvidence
 from rigor.method.repair.rig_fit import repair_block
 
 
@@ -57,17 +58,21 @@ def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef
     def compute():
         _, attrs = ctx.store.read(align_ref)
         seq = [Sim3.from_json(e["S"]) for e in attrs["edges"]]
+        evidence = [AlignEvidence.from_diagnostics(e["diagnostics"]) for e in attrs["edges"]]
         loops = []
         for r in verify_refs:
-            v, _ = read_verification(ctx, r)
+            v, v_attrs = read_verification(ctx, r)
             if v.accepted and v.Z is not None:
-                loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, {}))
-        res = optimize_pose_graph(seq, loops, ctx.cfg.graph)
+                cand = v_attrs["candidate"]
+                ids = {"pano_a": cand["pano_a"], "pano_b": cand["pano_b"]}  # joins the decision to loops.csv
+                loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, ids, v.err_a_m, v.err_b_m))
+        res = optimize_pose_graph(seq, loops, ctx.cfg.graph, evidence)
         chained = [Sim3.identity()]
         for S in seq:
             chained.append(chained[-1] @ S)
+        kept = sum(1 for d in res.loops if d.kept)
         return {}, {"G": [g.to_json() for g in res.G], "G_pre_loop": [g.to_json() for g in chained],
-                    "result": res.to_json()}, {"blocks": len(res.G), "loops": len(loops)}
+                    "result": res.to_json()}, {"blocks": len(res.G), "loops": len(loops), "loops_kept": kept}
 
     return ctx.unit("graph", "graph", "graph", key, compute)
 

@@ -23,8 +23,8 @@ from rigor.method.render import equirect_mask_to_views, equirect_to_views
 log = logging.getLogger(__name__)
 
 PANOS_PER_CHUNK = 4
-VERSIONS = {"render": "1", "predict": "1", "align": "1", "repair": "1", "describe": "1", "retrieve": "1",
-            "joint": "1", "verify": "2", "graph": "1", "fuse": "1"}
+VERSIONS = {"render": "1", "predict": "1", "align": "2", "repair": "1", "describe": "1", "retrieve": "1",
+            "joint": "1", "verify": "2", "graph": "2", "fuse": "1"}
 
 
 def cfg_json(section) -> dict:

@@ -71,9 +71,17 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             w.writerow({k: json.dumps(v) if isinstance(v, (list, dict, tuple)) else v for k, v in r.items()})
 
 
-def loop_rows(candidates: list[dict], verifications: list[dict]) -> list[dict]:
-    """One row per retrieval candidate, joined with its verification when it was verified."""
+GRAPH_COLUMNS = ("graph_consistent", "graph_kept", "graph_chain_chi2", "graph_residual_before",
+                 "graph_residual_after", "graph_reason")
+
+
+def loop_rows(candidates: list[dict], verifications: list[dict], graph_loops: list[dict] | None = None) -> list[dict]:
+    """One row per retrieval candidate, joined with its verification when it was verified and with the pose
+    graph's decision (``GraphResult.to_json()["loops"]``, matched by panorama pair) when it was accepted.
+    Every row has every column (None where it does not apply), in one order with the graph columns
+    (:data:`GRAPH_COLUMNS`) last, so loops.csv keeps its columns whichever row comes first."""
     by_pair = {(v["candidate"]["pano_a"], v["candidate"]["pano_b"]): v for v in verifications}
+    decided = {(d["info"].get("pano_a"), d["info"].get("pano_b")): d for d in graph_loops or []}
     rows = []
     for c in candidates:
         v = by_pair.get((c["pano_a"], c["pano_b"]))
@@ -90,5 +98,14 @@ def loop_rows(candidates: list[dict], verifications: list[dict]) -> list[dict]:
                         "accepted": ver["accepted"], "reasons": ";".join(ver["reasons"])})
         else:
             row.update({"accepted": False, "reasons": "not_verified (another candidate of this block pair ranked higher, or same block)"})
+        d = decided.get((c["pano_a"], c["pano_b"])) if row["accepted"] else None
+        row.update(dict.fromkeys(GRAPH_COLUMNS) if d is None else
+                   {"graph_consistent": d["consistent"], "graph_kept": d["kept"], "graph_chain_chi2": d["chain_chi2"],
+                    "graph_residual_before": d["residual_before"], "graph_residual_after": d["residual_after"],
+                    "graph_reason": d["reason"]})
         rows.append(row)
-    return rows
+    cols: list[str] = []
+    for r in sorted(rows, key=lambda r: not r["verified"]):  # a verified row's order, whichever comes first
+        cols += [k for k in r if k not in cols and k not in GRAPH_COLUMNS]
+    cols += GRAPH_COLUMNS
+    return [{k: r.get(k) for k in cols} for r in rows]

@@ -48,7 +48,9 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
         pre = view_poses(blocks, T_rep, read_transforms(ctx, graph_ref, "G_pre_loop"), n_views)
         write_pose_files(out, ctx.capture, pre, K_views, suffix="_pre_loop")
         np.savetxt(out / "camera_poses_pre_loop.txt", pre.reshape(-1, 16), fmt="%.9g")
-    rows = loop_rows([c.to_json() for c in cands], verifications)
+    _, graph_attrs = ctx.store.read(graph_ref)
+    graph_loops = graph_attrs["result"].get("loops", [])
+    rows = loop_rows([c.to_json() for c in cands], verifications, graph_loops)
     write_csv(out / "loops.csv", rows)
     write_csv(out / "rig_repair.csv", rep_attrs["decisions"])
     cloud, _ = ctx.store.read(fuse_ref)
@@ -62,6 +64,7 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
     summary = {"panoramas": ctx.capture.n_panoramas, "views": n_views, "blocks": len(blocks),
                "points": int(len(cloud["points"])), "loop_candidates": len(cands),
                "loops_verified": len(verifications), "loops_accepted": n_accepted,
+               "loops_in_graph": sum(1 for d in graph_loops if d["kept"]),
                "repairs_applied": sum(1 for d in decisions if d.get("applied")),
                "rig_eligible": sum(1 for d in decisions if d.get("eligible")),
                "rig_accepted": sum(1 for d in decisions if d.get("accepted")),
@@ -77,7 +80,8 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
         "notices": [n for n in [simulated_notice(ctx.predictor.identity)] if n], "summary": summary,
         "trajectory": trajectory_svg(centres, loops), "graph": loop_graph_svg(len(blocks), block_loops),
         "repair_stats": [{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
-        "loop_rows": [{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
+        "loop_rows": [{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons",
+                                             "graph_kept", "graph_reason")}
                       for r in rows]}
     write_run_report(ctx, out / "report.html", None)
     final = ctx.out_dir / "reconstruction"
