@@ -11,11 +11,12 @@ from rigor.config import PRESETS, nested_to_dotted
 from rigor.errors import ConfigError
 from rigor.io.readers import open_capture
 
-ABLATION_PRESETS = ("sequential", "legacy", "no-repair", "paper")
+ABLATION_PRESETS = ("sequential", "legacy", "no-repair", "paper-reference-graph", "paper")
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("ablate", help="run sequential, legacy, no-repair and paper on one capture")
+    p = sub.add_parser("ablate", help="run sequential, legacy, no-repair, paper-reference-graph and paper on one "
+                                      "capture")
     p.add_argument("capture", help="capture folder")
     p.add_argument("--out", required=True, help="ablation directory (one run per preset inside)")
     p.add_argument("--presets", nargs="+", default=list(ABLATION_PRESETS), help="presets to run")
