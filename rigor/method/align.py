@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here.
-VERSION = "1"
+VERSION = "2"
 CONFIG_SECTIONS = ("align",)
 
 MEDIAN_SAMPLES = 1 << 18  # evenly spaced confidences used for the threshold's medians

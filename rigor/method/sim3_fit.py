@@ -31,7 +31,9 @@ class AlignmentError(RigorError):
 class AlignResult(JsonRecord):
     """Outcome of aligning two blocks. ``S`` maps the source (next block) frame into the target
     (previous block) frame; ``mean_error_m`` is the plain mean residual ``|dst - S src|`` over the used
-    points (block units, about metres), NaN where nothing was measured (null in JSON)."""
+    points (block units, about metres), NaN where nothing was measured (null in JSON); ``spread_m`` the
+    weighted RMS distance of the target points from their weighted centroid (the fit's lever arm; the pose
+    graph's information model), NaN where unknown."""
 
     S: Sim3
     mean_error_m: float
@@ -40,6 +42,7 @@ class AlignResult(JsonRecord):
     method: Literal["points", "poses", "identity"]
     ok: bool
     reason: str
+    spread_m: float = math.nan
 
 
 def weighted_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray,
@@ -153,4 +156,7 @@ def irls_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray, cfg: AlignConfig)
             best_S, best_E, best_r = S, E, r
         if converged:
             break
-    return AlignResult(best_S, float(best_r.mean()), len(src), iters, "points", True, "")
+    mu_d = dst_t @ wn
+    x = dst_t - mu_d[:, None]
+    spread = math.sqrt(float(wn @ (x * x).sum(axis=0)))
+    return AlignResult(best_S, float(best_r.mean()), len(src), iters, "points", True, "", spread)

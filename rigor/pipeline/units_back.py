@@ -17,6 +17,7 @@ from rigor.method.align import align_blocks
 from rigor.method.blocks import Block
 from rigor.method.fuse.fusion import StreamingFusion, owner_points
 from rigor.method.graph import LoopEdge, chain, optimize_pose_graph
+from rigor.method.graph_information import AlignEvidence
 from rigor.method.repair.rig_fit import repair_block
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.payloads import (AlignEdge, Alignment, BlockRepairs, FuseAttrs, FusedCloud, PoseGraph,
@@ -87,7 +88,8 @@ def read_repair(ctx: RunContext, ref: ArtifactRef) -> BlockRepairs:
 
 
 def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef]) -> ArtifactRef:
-    """Graph unit: the Sim(3) pose graph over the sequential edges and the accepted loops (weight 1).
+    """Graph unit: the Sim(3) pose graph over the sequential edges (weighted by their alignment evidence) and
+    the accepted loops (by their attachment residuals); docs/method.md, "Pose graph".
 
     Returns:
         Ref whose attrs are :class:`PoseGraph` (read with :func:`read_graph`): ``G`` (K Sim3, block k ->
@@ -97,15 +99,20 @@ def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef
     cfg = stage_config(ctx.cfg, graph_stage)
 
     def compute():
-        seq = [e.S for e in read_alignment(ctx, align_ref)]
+        edges = read_alignment(ctx, align_ref)
+        seq = [e.S for e in edges]
+        evidence = [AlignEvidence.from_result(e.diagnostics) for e in edges]
         loops = []
         for r in verify_refs:
-            v = read_verification(ctx, r).verification
+            rec = read_verification(ctx, r)
+            v = rec.verification
             if v.accepted and v.Z is not None:
-                loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, {}))
-        res = optimize_pose_graph(seq, loops, cfg)
+                ids = {"pano_a": rec.candidate.pano_a, "pano_b": rec.candidate.pano_b}  # joins loops.csv
+                loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, ids, v.err_a_m, v.err_b_m))
+        res = optimize_pose_graph(seq, loops, cfg, evidence)
         record = PoseGraph(tuple(res.G), tuple(chain(seq)), res)
-        return {}, to_json(record), {"blocks": len(res.G), "loops": len(loops)}
+        kept = sum(1 for d in res.loops if d.kept)
+        return {}, to_json(record), {"blocks": len(res.G), "loops": len(loops), "loops_kept": kept}
 
     return ctx.unit("graph", "graph", "graph", key, compute)
 

@@ -45,10 +45,17 @@ def old_layouts() -> dict:
             PoseGraph: graph, FuseAttrs: {"stats": stats}}
 
 
+# Fields added since (align and graph VERSION 2, so their units never read older artifacts): they read back
+# with their defaults and are written out.
+ADDED = {Alignment: lambda d: d["edges"][0]["diagnostics"].update(spread_m=None),
+         PoseGraph: lambda d: d["result"].update(loops=[], solves=0)}
+
+
 def test_earlier_stores_read_back_typed_and_write_out_unchanged():
     for cls, doc in old_layouts().items():
         doc = json.loads(json.dumps(doc))
         rec = from_json(cls, doc)
+        ADDED.get(cls, lambda d: None)(doc)
         assert isinstance(rec, cls) and to_json(rec) == doc, cls.__name__
     ver = from_json(VerifiedLoop, old_layouts()[VerifiedLoop]).verification
     assert ver.err_a_m == math.inf and math.isnan(ver.scale) and ver.err_b_m == 0.125 and ver.Z is None
@@ -84,4 +91,4 @@ def test_loop_rows_join_candidates_with_their_verification():
     assert r["range_a"] == [80, 100] and r["err_a_m"] is None and r["scale"] is None and r["err_b_m"] == 0.125
     assert r["cross_status"] == "ok" and r["cross_symmetric_rmse_m"] is None and r["view_scores"] == CAND["view_scores"]
     assert r["reasons"] == "alignment_error_a;attachment_failed" and r["accepted"] is False
-    assert rows[1]["reasons"].startswith("not_verified") and "block_a" not in rows[1]
+    assert rows[1]["reasons"].startswith("not_verified") and rows[1]["block_a"] is None  # every row, every column

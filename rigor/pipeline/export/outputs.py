@@ -21,6 +21,7 @@ from rigor.geometry.views import view_rotations
 from rigor.io.capture import Capture
 from rigor.io.tum import Trajectory, write_tum
 from rigor.method.blocks import Block, owner_of_view
+from rigor.method.graph import LoopDecision
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.payloads import VerifiedLoop
 
@@ -78,10 +79,19 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             w.writerow({k: json.dumps(v) if isinstance(v, (list, dict, tuple)) else v for k, v in r.items()})
 
 
-def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop]) -> list[dict]:
+GRAPH_COLUMNS = ("graph_consistent", "graph_kept", "graph_chain_chi2", "graph_residual_before",
+                 "graph_residual_after", "graph_reason")
+
+
+def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop],
+              graph_loops: list[LoopDecision] | None = None) -> list[dict]:
     """loops.csv (a published layout): one row per retrieval candidate, joined with its verification when it
-    was verified; non-finite errors and scales are empty, ranges are global view ids ``[start, stop)``."""
+    was verified and with the pose graph's decision (matched by panorama pair) when it was accepted;
+    non-finite errors and scales are empty, ranges are global view ids ``[start, stop)``. Every row has
+    every column (None where it does not apply), in one order with the graph columns (:data:`GRAPH_COLUMNS`)
+    last, so loops.csv keeps its columns whichever row comes first."""
     by_pair = {(v.candidate.pano_a, v.candidate.pano_b): v for v in verifications}
+    decided = {(d.info.get("pano_a"), d.info.get("pano_b")): d for d in graph_loops or []}
     rows = []
     for c in candidates:
         v = by_pair.get((c.pano_a, c.pano_b))
@@ -99,5 +109,15 @@ def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop]
                         "accepted": ver.accepted, "reasons": ";".join(ver.reasons)})
         else:
             row.update({"accepted": False, "reasons": "not_verified (another candidate of this block pair ranked higher, or same block)"})
+        d = decided.get((c.pano_a, c.pano_b)) if row["accepted"] else None
+        row.update(dict.fromkeys(GRAPH_COLUMNS) if d is None else
+                   {"graph_consistent": d.consistent, "graph_kept": d.kept,
+                    "graph_chain_chi2": finite_or_none(d.chain_chi2),
+                    "graph_residual_before": finite_or_none(d.residual_before),
+                    "graph_residual_after": finite_or_none(d.residual_after), "graph_reason": d.reason})
         rows.append(row)
-    return rows
+    cols: list[str] = []
+    for r in sorted(rows, key=lambda r: not r["verified"]):  # a verified row's order, whichever comes first
+        cols += [k for k in r if k not in cols and k not in GRAPH_COLUMNS]
+    cols += GRAPH_COLUMNS
+    return [{k: r.get(k) for k in cols} for r in rows]

@@ -78,7 +78,7 @@ def export_outputs(ctx: RunContext, res: RunResults) -> ReportInputs:
         pre = view_poses(res.blocks, T_rep, list(res.graph.G_pre_loop), n_views)
         write_pose_files(out, ctx.capture, pre, res.K_views, suffix="_pre_loop")
         np.savetxt(out / "camera_poses_pre_loop.txt", pre.reshape(-1, 16), fmt="%.9g")
-    rows = loop_rows(res.candidates, res.verifications)
+    rows = loop_rows(res.candidates, res.verifications, list(res.graph.result.loops))
     write_csv(out / "loops.csv", rows)
     write_csv(out / "rig_repair.csv", [to_json(r) for r in res.repair.rows])
     write_ply(out / "reconstruction.ply", res.cloud.points, res.cloud.colors)
@@ -99,6 +99,7 @@ def run_summary(ctx: RunContext, res: RunResults, n_accepted: int, n_bridged: in
     return {"panoramas": ctx.capture.n_panoramas, "views": len(res.K_views), "blocks": len(res.blocks),
             "points": int(len(res.cloud.points)), "loop_candidates": len(res.candidates),
             "loops_verified": len(res.verifications), "loops_accepted": n_accepted,
+            "loops_in_graph": sum(1 for d in res.graph.result.loops if d.kept),
             "repairs_applied": sum(1 for r in rows if r.applied), "rig_eligible": sum(1 for r in rows if r.eligible),
             "rig_accepted": sum(1 for r in rows if r.accepted), "sequential_edges_bridged": n_bridged,
             "preset": ctx.cfg.preset, "predictor": ctx.predictor.identity.get("kind", "?")}
@@ -116,7 +117,8 @@ def report_inputs(ctx: RunContext, res: RunResults, summary: dict, rows: list[di
         notices=[n for n in [simulated_notice(ctx.predictor.identity)] if n], summary=summary,
         trajectory=trajectory_svg(centres, loops), graph=loop_graph_svg(len(res.blocks), block_loops),
         repair_stats=[{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
-        loop_rows=[{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
+        loop_rows=[{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons",
+                                          "graph_kept", "graph_reason")}
                    for r in rows])
 
 
