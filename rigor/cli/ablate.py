@@ -1,17 +1,20 @@
 """`rigor ablate CAPTURE --out DIR`: the paper's ablation (Tables 2-3) on one capture."""
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
 from rigor.cli.options import add_config_args, config_from_args
 from rigor.cli.run import reconstruct
-from rigor.cli.tables import format_table
+from rigor.cli.tables import METRIC_COLUMNS, format_table
 from rigor.config import PRESETS, nested_to_dotted
 from rigor.errors import ConfigError
+from rigor.eval.loop_truth import accepted_truth_counts
 from rigor.io.readers import open_capture
 
 ABLATION_PRESETS = ("sequential", "legacy", "no-repair", "paper")
+ABLATION_COLUMNS = METRIC_COLUMNS + (("n_loops_accepted_true", "true acc."), ("n_loops_accepted_false", "false acc."))
 
 
 def add_parser(sub) -> None:
@@ -32,6 +35,16 @@ def base_overrides(base: str) -> list[str]:
     return [f"{k}={json.dumps(v)}" for k, v in nested_to_dotted(PRESETS[base]).items()]
 
 
+def loop_truth_counts(run_dir: Path) -> dict[str, int | None]:
+    """Accepted loops of a run that are true / false by ground truth (GT distance <= 1.5 m), from its
+    ``loops.csv`` (None without ground truth or without the file)."""
+    path = run_dir / "reconstruction" / "loops.csv"
+    if not path.is_file():
+        return {"n_loops_accepted_true": None, "n_loops_accepted_false": None}
+    with open(path, newline="") as f:
+        return accepted_truth_counts(list(csv.DictReader(f)))
+
+
 def run(args) -> int:
     args.set = base_overrides(args.preset) + list(args.set)
     out = Path(args.out)
@@ -45,8 +58,8 @@ def run(args) -> int:
         res = reconstruct(args.capture, str(out / preset), cfg, store, args.force, args.no_flow)
         s = res["summary"]
         rows.append({"preset": preset, **(res.get("metrics") or {}), "n_loops_accepted": s["loops_accepted"],
-                     "n_repairs_applied": s["repairs_applied"]})
-    table = format_table(rows, label="preset")
+                     "n_repairs_applied": s["repairs_applied"], **loop_truth_counts(out / preset)})
+    table = format_table(rows, ABLATION_COLUMNS, label="preset")
     (out / "ablation.json").write_text(json.dumps(rows, indent=1))
     (out / "ablation.md").write_text(table + "\n")
     print(table)

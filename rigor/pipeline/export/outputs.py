@@ -12,12 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
+from rigor.eval.loop_truth import loop_truth
 from rigor.method.blocks import Block, owner_of_view
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3
 from rigor.geometry.views import view_rotations
 from rigor.io.capture import Capture
-from rigor.io.tum import Trajectory, write_tum
+from rigor.io.tum import Trajectory, read_tum, write_tum
+
+TRUTH_COLUMNS = ("gt_distance_m", "true_loop")  # loops.csv's last columns (empty without ground truth)
 
 
 def view_poses(blocks: list[Block], T_repaired: dict[int, np.ndarray], G: list[Sim3], n_views: int) -> np.ndarray:
@@ -59,11 +62,13 @@ def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: 
                                                 K_views[:, 1, 2]], 1), fmt="%.6f", header="fx fy cx cy")
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """Rows of flat dicts -> CSV (columns in first-seen order; lists as JSON)."""
+def write_csv(path: Path, rows: list[dict], last: tuple[str, ...] = ()) -> None:
+    """Rows of flat dicts -> CSV (columns in first-seen order, those named in ``last`` at the end; lists as
+    JSON)."""
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
+    cols = [c for c in cols if c not in last] + [c for c in last if c in cols]
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
@@ -71,8 +76,20 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             w.writerow({k: json.dumps(v) if isinstance(v, (list, dict, tuple)) else v for k, v in r.items()})
 
 
-def loop_rows(candidates: list[dict], verifications: list[dict]) -> list[dict]:
-    """One row per retrieval candidate, joined with its verification when it was verified."""
+def candidate_truth(capture: Capture, pairs: list[tuple[int, int]]) -> dict[tuple[int, int], dict] | None:
+    """GT distance and ``true_loop`` of each candidate pair (``rigor.eval.loop_truth``), None without GT."""
+    gt = capture.ground_truth
+    if gt is None:
+        return None
+    traj = read_tum(capture.gt_path(gt.trajectory))
+    truth = loop_truth(pairs, capture.timestamps(), traj.timestamps_s, traj.positions)
+    return {(t.pano_a, t.pano_b): t.to_json() for t in truth}
+
+
+def loop_rows(candidates: list[dict], verifications: list[dict],
+              truth: dict[tuple[int, int], dict] | None = None) -> list[dict]:
+    """One row per retrieval candidate, joined with its verification when it was verified, and with its
+    ground truth (``TRUTH_COLUMNS``, None without ``truth``) at the end."""
     by_pair = {(v["candidate"]["pano_a"], v["candidate"]["pano_b"]): v for v in verifications}
     rows = []
     for c in candidates:
@@ -90,5 +107,7 @@ def loop_rows(candidates: list[dict], verifications: list[dict]) -> list[dict]:
                         "accepted": ver["accepted"], "reasons": ";".join(ver["reasons"])})
         else:
             row.update({"accepted": False, "reasons": "not_verified (another candidate of this block pair ranked higher, or same block)"})
+        t = (truth or {}).get((c["pano_a"], c["pano_b"]), {})
+        row.update({k: t.get(k) for k in TRUTH_COLUMNS})
         rows.append(row)
     return rows

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from rigor.io.ply import write_ply
-from rigor.pipeline.export.outputs import loop_rows, panorama_poses, view_poses, write_csv, write_pose_files
+from rigor.pipeline.export.outputs import (TRUTH_COLUMNS, candidate_truth, loop_rows, panorama_poses, view_poses,
+                                          write_csv, write_pose_files)
 from rigor.pipeline.units_back import read_transforms
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.units_loops import read_verification
@@ -48,8 +49,9 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
         pre = view_poses(blocks, T_rep, read_transforms(ctx, graph_ref, "G_pre_loop"), n_views)
         write_pose_files(out, ctx.capture, pre, K_views, suffix="_pre_loop")
         np.savetxt(out / "camera_poses_pre_loop.txt", pre.reshape(-1, 16), fmt="%.9g")
-    rows = loop_rows([c.to_json() for c in cands], verifications)
-    write_csv(out / "loops.csv", rows)
+    truth = candidate_truth(ctx.capture, [(c.pano_a, c.pano_b) for c in cands])
+    rows = loop_rows([c.to_json() for c in cands], verifications, truth)
+    write_csv(out / "loops.csv", rows, last=TRUTH_COLUMNS)
     write_csv(out / "rig_repair.csv", rep_attrs["decisions"])
     cloud, _ = ctx.store.read(fuse_ref)
     write_ply(out / "reconstruction.ply", cloud["points"], cloud["colors"])
@@ -77,8 +79,8 @@ def export_outputs(ctx: RunContext, blocks, pred_refs, align_ref, repair_ref, gr
         "notices": [n for n in [simulated_notice(ctx.predictor.identity)] if n], "summary": summary,
         "trajectory": trajectory_svg(centres, loops), "graph": loop_graph_svg(len(blocks), block_loops),
         "repair_stats": [{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
-        "loop_rows": [{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")}
-                      for r in rows]}
+        "loop_rows": [{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons")
+                       + TRUTH_COLUMNS} for r in rows]}
     write_run_report(ctx, out / "report.html", None)
     final = ctx.out_dir / "reconstruction"
     old = ctx.out_dir / "reconstruction.old"
