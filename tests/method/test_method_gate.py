@@ -44,3 +44,17 @@ def test_cross_side_enabled_fails_closed():
 
 def test_disabled_verification_accepts_everything():
     assert gate_loop(9.0, 9.0, 3.0, 0.0, 0.0, None, VerifyConfig(enabled=False)) == (True, [])
+
+
+def test_planes_only_sides_fail_on_structure_and_pass_with_every_point():
+    """Floor and ceiling only (what agrees under any horizontal misplacement): no structure to compare."""
+    rng = np.random.default_rng(2)
+    xy = rng.uniform(-5, 5, (6000, 2))
+    pts = np.r_[np.c_[xy[:3000], np.zeros(3000)], np.c_[xy[3000:], np.full(3000, 3.0)]]
+    conf = np.ones(len(pts))
+    cfg = VerifyConfig()
+    cross = cross_side_check(pts, conf, pts + 0.002, conf, cfg.cross_side)
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, cross, cfg) == (False, ["cross_side_structure"])
+    ref = VerifyConfig(cross_side=CrossSideConfig(structure_only=False))
+    every = cross_side_check(pts, conf, pts + 0.002, conf, ref.cross_side)
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, every, ref) == (True, [])

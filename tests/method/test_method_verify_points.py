@@ -36,7 +36,8 @@ def test_preselected_points_are_the_full_backprojection_rows():
 
 
 def test_cross_side_verdict_is_unchanged_by_preselecting_first():
-    cfg = CrossSideConfig(max_points=300, preselect_factor=2, voxel_m=0.2, min_points=10, min_mutual=10)
+    cfg = CrossSideConfig(max_points=300, preselect_factor=2, voxel_m=0.2, min_points=10, min_mutual=10,
+                          min_structure_points=10)
     (pa, Ta), (pb, Tb) = _pred(1), _pred(2)
     limit = cfg.max_points * cfg.preselect_factor
     full = cross_side_check(world_points(pa, Ta).reshape(-1, 3), pa.conf.reshape(-1),

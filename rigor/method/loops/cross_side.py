@@ -3,8 +3,12 @@
 Both sides' points are in the joint frame J, with **no registration** between them: a joint prediction
 supplies the shared frame, whereas ICP could force distinct look-alike corridors to agree. Per side:
 deterministic even preselection, confidence filter and quantile, voxels (highest confidence wins), even cap.
-Then nearest neighbours both ways (exact, cKDTree): overlap fractions, mutual pairs, trimmed RMSE, median.
-Distances are in the joint frame's units (about metres for a metric predictor).
+With ``structure_only`` (issue 15 item 4) each side's dominant planes (floor, ceiling, large walls; sequential
+RANSAC, :mod:`rigor.method.loops.dominant_planes`) are left out: a plane looks alike from every place of a
+building, so two sides agree on their floor and ceiling however wrong the placement is, whereas the rest (columns,
+edges, openings, clutter) is seen from where the cameras stand. Then nearest neighbours both ways between the
+compared points (exact, cKDTree): overlap fractions, mutual pairs, trimmed RMSE, median. Distances are in the
+joint frame's units (about metres for a metric predictor).
 """
 from __future__ import annotations
 
@@ -15,12 +19,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rigor.config.stages import CrossSideConfig
+from rigor.method.loops.dominant_planes import dominant_planes
 
 
 @dataclass(frozen=True)
 class CrossSideResult:
-    """Diagnostics of the cross-side check; ``status`` "ok", "insufficient_points" or "not_run".
-    Float fields are NaN when not computed; ``to_json`` writes them as null, in this field order."""
+    """Diagnostics of the cross-side check; ``status`` "ok", "insufficient_points", "insufficient_structure" or
+    "not_run". ``n_points_*`` are the selected points, ``n_structure_*`` those compared (off the ``n_planes_*``
+    dominant planes; all of them without ``structure_only``). Float fields are NaN when not computed;
+    ``to_json`` writes them as null, in this field order."""
 
     status: str
     n_candidates_a: int = 0
@@ -35,6 +42,10 @@ class CrossSideResult:
     symmetric_rmse_m: float = math.nan
     directed_rmse_ab_m: float = math.nan
     directed_rmse_ba_m: float = math.nan
+    n_planes_a: int = 0
+    n_planes_b: int = 0
+    n_structure_a: int = 0
+    n_structure_b: int = 0
 
     @staticmethod
     def not_run() -> "CrossSideResult":
@@ -87,6 +98,15 @@ def select_side(points: np.ndarray, conf: np.ndarray, cfg: CrossSideConfig) -> t
     return p[even_indices(len(p), cfg.max_points)], len(idx)
 
 
+def structure_points(points: np.ndarray, cfg: CrossSideConfig) -> tuple[np.ndarray, int]:
+    """The points (M, 3) of a selected side that the agreement counts, and the dominant planes left out."""
+    if not cfg.structure_only:
+        return points, 0
+    planar, n_planes = dominant_planes(points, cfg.plane_max_count, cfg.plane_min_fraction, cfg.plane_distance_m,
+                                       cfg.plane_hypotheses, seed=cfg.plane_seed)
+    return points[~planar], n_planes
+
+
 def _trimmed_rmse(d: np.ndarray, q: float) -> float:
     if len(d) == 0:
         return math.nan
@@ -99,12 +119,17 @@ def cross_side_check(points_a: np.ndarray, conf_a: np.ndarray, points_b: np.ndar
     """Agreement of the two sides of a joint prediction, both in the joint frame J.
 
     ``points_*`` (N, 3) float, ``conf_*`` (N,) float (flattened point maps; masked pixels have conf 0).
-    Fewer than ``cfg.min_points`` selected points on a side gives status "insufficient_points"."""
+    Fewer than ``cfg.min_points`` selected points on a side gives status "insufficient_points", fewer than
+    ``cfg.min_structure_points`` compared points (``structure_only``) "insufficient_structure"."""
     pa, na = select_side(points_a, conf_a, cfg)
     pb, nb = select_side(points_b, conf_b, cfg)
     counts = dict(n_candidates_a=na, n_candidates_b=nb, n_points_a=len(pa), n_points_b=len(pb))
     if len(pa) < cfg.min_points or len(pb) < cfg.min_points:
         return CrossSideResult("insufficient_points", **counts)
+    (pa, ka), (pb, kb) = structure_points(pa, cfg), structure_points(pb, cfg)
+    counts.update(n_planes_a=ka, n_planes_b=kb, n_structure_a=len(pa), n_structure_b=len(pb))
+    if cfg.structure_only and min(len(pa), len(pb)) < max(cfg.min_structure_points, 1):
+        return CrossSideResult("insufficient_structure", **counts)
     d_ab, i_ab = cKDTree(pb).query(pa, k=1)
     d_ba, i_ba = cKDTree(pa).query(pb, k=1)
     mutual = i_ba[i_ab] == np.arange(len(pa))
@@ -122,8 +147,11 @@ def cross_side_check(points_a: np.ndarray, conf_a: np.ndarray, points_b: np.ndar
 
 
 def passes(result: CrossSideResult, cfg: CrossSideConfig) -> list[str]:
-    """Reasons the check fails, in a fixed order (empty = pass). Non-"ok" data fails closed with
-    ``cross_side_data``; NaN metrics fail their test."""
+    """Reasons the check fails, in a fixed order (empty = pass). Too little structure off the dominant planes
+    fails with ``cross_side_structure``, any other non-"ok" data closed with ``cross_side_data``; NaN metrics
+    fail their test."""
+    if result.status == "insufficient_structure":
+        return ["cross_side_structure"]
     if result.status != "ok":
         return ["cross_side_data"]
     checks = [("cross_side_mutual_count", result.mutual_count >= cfg.min_mutual),
