@@ -9,12 +9,13 @@ Usage::
 artifact store are reused, so renders, block predictions and descriptors come from the cache. ``--set``
 changes that config before retrieval (lower thresholds let more wrong pairs reach verification). Every
 cross-block candidate is verified (no per-block-pair limit): its joint prediction is a cached unit of the
-run's store, then each gate variant (``verify.*`` overrides; default ``reference`` = every point counts and
-``structure`` = the current default) runs ``verify_loop`` on the same joint prediction. Truth: the GT
-distance of the two panoramas (``rigor.eval.loop_truth``) and whether the simulator hallucinated the joint
-placement (windows that share no surface). Rates per variant: false-accept = accepted with GT distance
-> 1.5 m / candidates with GT distance > 3 m; true-accept = accepted with GT distance <= 1.5 m / those; and
-the same for the cross-side check alone (no ``cross_side_*`` reason), which the other checks otherwise hide.
+run's store, then each gate variant (``verify.*`` overrides on the current cross-side defaults; default
+``reference`` = ``structure_check`` off and ``structure`` = the current default) runs ``verify_loop`` on the
+same joint prediction. Truth: the GT distance of the two panoramas (``rigor.eval.loop_truth``) and whether
+the simulator hallucinated the joint placement (windows that share no surface). Rates per variant:
+false-accept = accepted with GT distance > 1.5 m / candidates with GT distance > 3 m; true-accept =
+accepted with GT distance <= 1.5 m / those; and the same for the cross-side check alone (no
+``cross_side_*`` reason), which the other checks otherwise hide.
 Writes ``BENCH_DIR/candidates.csv`` and ``BENCH_DIR/summary.json`` and prints the summary.
 """
 from __future__ import annotations
@@ -42,7 +43,7 @@ from rigor.pipeline.units_front import blocks_of, load_prediction, n_chunks, pre
 from rigor.pipeline.units_loops import describe_chunk, joint_predict, retrieve  # noqa: E402
 
 FAR_M, NEAR_M = 3.0, 1.5
-DEFAULT_VARIANTS = {"reference": {"verify.cross_side.structure_only": False}, "structure": {}}
+DEFAULT_VARIANTS = {"reference": {"verify.cross_side.structure_check": False}, "structure": {}}
 
 
 def parse_sets(items: list[str]) -> dict:
@@ -112,6 +113,7 @@ def main() -> int:
     ap.add_argument("--max-jobs", type=int, default=None, help="verify only the best-scored N candidates")
     args = ap.parse_args()
     run = json.loads((args.run / "run.json").read_text())
+    run["config"]["verify"].pop("cross_side", None)  # the variants set the gate; the run's may predate fields
     cfg = with_overrides(RigorConfig.model_validate(run["config"]), parse_sets(args.set))
     variants = parse_variants(args.variant)
     ctx = prepare_run(args.capture, args.out, cfg, run["store"], force=True)

@@ -77,18 +77,22 @@ class CrossSideConfig(Section):
     max_mutual_median_m: float = Field(0.15, gt=0, description="median of mutual pairs")
     min_overlap: float = Field(0.35, ge=0, le=1, description="both overlap fractions must reach this")
     trim_quantile: float = Field(0.90, gt=0, le=1, description="mutual distances above this quantile are trimmed")
-    structure_only: bool = Field(
-        True, description="compare only the points off each side's dominant planes (floor, ceiling, large walls: "
-        "they agree under a wrong placement too); false = every point, the reference")
-    plane_max_count: int = Field(6, ge=0, description="structure_only: dominant planes removed per side, at most")
+    structure_check: bool = Field(
+        True, description="also require the points off each side's dominant planes (floor, ceiling, large walls, "
+        "which agree under a wrong placement too) to overlap; false = the reference check alone")
+    min_structure_overlap: float = Field(
+        0.15, ge=0, le=1, description="structure_check: both overlap fractions of the off-plane points must reach "
+        "this (within overlap_distance_m)")
+    plane_max_count: int = Field(6, ge=0, description="structure_check: dominant planes removed per side, at most")
     plane_min_fraction: float = Field(
-        0.05, gt=0, le=1, description="structure_only: a plane is dominant with at least this share of a side's points")
+        0.05, gt=0, le=1, description="structure_check: a plane is dominant with at least this share of a side's "
+        "points")
     plane_distance_m: float = Field(
-        0.10, gt=0, description="structure_only: points this close to a dominant plane lie on it")
-    plane_hypotheses: int = Field(200, ge=1, description="structure_only: RANSAC local-plane hypotheses per plane")
-    plane_seed: int = Field(0, description="structure_only: seed of the RANSAC hypotheses (deterministic)")
+        0.10, gt=0, description="structure_check: points this close to a dominant plane lie on it")
+    plane_hypotheses: int = Field(200, ge=1, description="structure_check: RANSAC local-plane hypotheses per plane")
+    plane_seed: int = Field(0, description="structure_check: seed of the RANSAC hypotheses (deterministic)")
     min_structure_points: int = Field(
-        200, ge=1, description="structure_only: fewer off-plane points on a side = insufficient_structure")
+        200, ge=1, description="structure_check: fewer off-plane points on a side = insufficient_structure (fails)")
 
 
 class VerifyConfig(Section):

@@ -1,5 +1,5 @@
-"""Dense cross-side check in the joint frame: the reference mechanics (every point, ``structure_only=False``)
-and the structure-only agreement that floor, ceiling and a column grid cannot fool (issue 15 item 4)."""
+"""Dense cross-side check in the joint frame: the reference mechanics (every point, ``structure_check=False``)
+and the structure check that floor, ceiling and a column grid cannot fool (issue 15 item 4)."""
 import math
 
 import numpy as np
@@ -9,7 +9,7 @@ from rigor.config.stages import CrossSideConfig
 from rigor.method.loops.cross_side import CrossSideResult, cross_side_check, even_indices, passes, select_side
 from rigor.method.loops.dominant_planes import dominant_planes
 
-EVERY_POINT = CrossSideConfig(structure_only=False)  # the reference behaviour
+EVERY_POINT = CrossSideConfig(structure_check=False)  # the reference behaviour
 
 
 def corridor(length_m=10.0, half_width_m=1.0, height_m=3.0, step=0.1):
@@ -69,7 +69,7 @@ def test_all_nan_side_is_insufficient(sides):
 def test_bounded_and_deterministic(sides):
     a, conf, b = sides
     cfg = CrossSideConfig(max_points=100, preselect_factor=2, confidence_quantile=0.0, min_points=50,
-                          structure_only=False)
+                          structure_check=False)
     r1 = cross_side_check(a, conf, b, conf, cfg)
     r2 = cross_side_check(a, conf, b, conf, cfg)
     assert r1 == r2
@@ -99,28 +99,28 @@ def test_json_has_fixed_order_and_round_trips(sides):
     assert math.isnan(CrossSideResult.from_json(nr).overlap_ab)
 
 
-# --- structure only (issue 15 item 4) --------------------------------------------------------------------------
-PITCH_M, HALF_M, HEIGHT_M, RANGE_M, STEP_M = 6.0, 0.4, 3.0, 8.0, 0.05
+# --- structure check (issue 15 item 4) ------------------------------------------------------------------------
+PITCH_X_M, PITCH_Y_M, HALF_M, HEIGHT_M, RANGE_M, STEP_M = 6.0, 12.0, 0.4, 3.0, 8.0, 0.05
 
 
 def hall(cams: list[np.ndarray], rng: np.random.Generator, noise_m: float = 0.01) -> np.ndarray:
     """What cameras at ``cams`` see of a pillar hall: floor (z = 0) and ceiling (z = 3 m) within 8 m, square
-    columns 0.8 m wide on a 6 m grid (centres at 3 + 6 k) within 8 m, only the faces turned towards a camera
-    (as a predictor's point map has them). (M, 3) points on a 5 cm lattice plus noise."""
+    columns 0.8 m wide on a regular 6 m x 12 m grid (centres at (3 + 6 i, 3 + 12 j)) within 8 m, only the faces
+    turned towards a camera (as a predictor's point map has them). (M, 3) points on a 5 cm lattice + noise."""
     pts = []
     g = np.arange(-RANGE_M, RANGE_M, STEP_M) + STEP_M / 2
     s = np.arange(-HALF_M, HALF_M, STEP_M) + STEP_M / 2
     S, Z = (m.ravel() for m in np.meshgrid(s, np.arange(0, HEIGHT_M, STEP_M) + STEP_M / 2))
+    grid = [(3 + PITCH_X_M * i, 3 + PITCH_Y_M * j) for i in range(-3, 4) for j in range(-2, 3)]
     for c in cams:
         X, Y = (m.ravel() for m in np.meshgrid(c[0] + g, c[1] + g))
         disc = np.hypot(X - c[0], Y - c[1]) <= RANGE_M
         pts += [np.c_[X[disc], Y[disc], np.full(disc.sum(), z)] for z in (0.0, HEIGHT_M)]
-        ks = np.arange(-3, 4) * PITCH_M + PITCH_M / 2
-        for centre in ((x, y) for x in ks for y in ks if np.hypot(x - c[0], y - c[1]) <= RANGE_M):
+        for centre in (xy for xy in grid if np.hypot(xy[0] - c[0], xy[1] - c[1]) <= RANGE_M):
             for axis in (0, 1):
                 for sign in (-1.0, 1.0):
                     if sign * (c[axis] - centre[axis]) <= HALF_M:
-                        continue  # the face is turned away from this camera
+                        continue  # the face is turned away from this camera (or edge-on)
                     face = np.empty((len(S), 3))
                     face[:, axis] = centre[axis] + sign * HALF_M
                     face[:, 1 - axis], face[:, 2] = centre[1 - axis] + S, Z
@@ -131,13 +131,16 @@ def hall(cams: list[np.ndarray], rng: np.random.Generator, noise_m: float = 0.01
 
 @pytest.fixture(scope="module")
 def pillar_hall():
-    """Side a, side b correctly placed (cameras 0.2 m away) and side b displaced by one column pitch: a
-    wrong placement that superimposes b's floor, ceiling and column grid on a's."""
+    """Side a; side b correctly placed (cameras 0.2 m away); side b displaced by one column pitch along a row
+    of columns (a wrong placement that superimposes b's floor, ceiling and column grid on a's). The cameras
+    walk along a row, between two of its columns: each column shows the face turned to them, so the
+    displaced copy puts the opposite faces where a saw columns. (Where every column shows the same faces,
+    a grid displaced by exactly one pitch is the same scene, and no geometric check can tell.)"""
     rng = np.random.default_rng(3)
-    cams = [np.array([x, 3.0, 1.5]) for x in (-0.6, 0.0, 0.6)]  # a short walk along a row of columns
+    cams = [np.array([x, 3.0, 1.5]) for x in (-0.6, 0.0, 0.6)]
     a = hall(cams, rng)
     right = hall([c + np.array([0.2, -0.1, 0.0]) for c in cams], rng)
-    wrong = hall(cams, rng) + np.array([PITCH_M, 0.0, 0.0])
+    wrong = hall(cams, rng) + np.array([PITCH_X_M, 0.0, 0.0])
     return a, right, wrong
 
 
@@ -149,36 +152,38 @@ def _check(a, b, cfg):
 def test_column_grid_displaced_by_one_pitch_fools_only_the_reference(pillar_hall):
     a, _, wrong = pillar_hall
     ref, ref_reasons = _check(a, wrong, EVERY_POINT)
-    assert ref_reasons == [] and ref.overlap_ab > 0.5  # floor and ceiling agree, so every check passes
+    assert ref_reasons == [] and ref.overlap_ab > 0.45  # floor and ceiling agree, so every check passes
     new, reasons = _check(a, wrong, CrossSideConfig())
     assert new.status == "ok" and new.n_planes_a == 2 and new.n_planes_b == 2  # floor and ceiling left out
     assert new.n_structure_a < 0.1 * new.n_points_a  # what is left: the columns
-    assert new.overlap_ab < 0.3 and new.overlap_ba < 0.3  # faces turned to other cameras, a row unmatched
-    assert "cross_side_overlap_ab" in reasons and "cross_side_overlap_ba" in reasons
+    assert new.overlap_ab == ref.overlap_ab  # the reference statistics are unchanged
+    assert new.structure_overlap_ab < 0.1 and new.structure_overlap_ba < 0.1
+    assert reasons == ["cross_side_structure_overlap_ab", "cross_side_structure_overlap_ba"]
 
 
 def test_correctly_placed_pillar_hall_passes_both(pillar_hall):
     a, right, _ = pillar_hall
     for cfg in (EVERY_POINT, CrossSideConfig()):
         r, reasons = _check(a, right, cfg)
-        assert reasons == [] and r.overlap_ab > 0.9 and r.overlap_ba > 0.9
-        assert r.mutual_median_m < 0.08
+        assert reasons == [] and r.overlap_ab > 0.9 and r.overlap_ba > 0.9 and r.mutual_median_m < 0.08
     r, _ = _check(a, right, CrossSideConfig())
-    assert 300 < r.n_structure_a < r.n_points_a
+    assert 200 < r.n_structure_a < r.n_points_a
+    assert r.structure_overlap_ab > 0.8 and r.structure_overlap_ba > 0.8
 
 
-def test_reference_setting_compares_every_selected_point(pillar_hall):
+def test_reference_setting_skips_the_structure(pillar_hall):
     a, right, _ = pillar_hall
     r, _ = _check(a, right, EVERY_POINT)
-    assert r.n_planes_a == 0 and r.n_structure_a == r.n_points_a and r.n_structure_b == r.n_points_b
+    assert r.n_planes_a == 0 and r.n_structure_a == 0 and math.isnan(r.structure_overlap_ab)
 
 
 def test_planes_only_scene_has_no_structure(sides):
     a, conf, b = sides
     r = cross_side_check(a, conf, b, conf, CrossSideConfig())
     assert r.status == "insufficient_structure" and r.n_planes_a == 4  # floor, ceiling and both walls
-    assert passes(r, CrossSideConfig()) == ["cross_side_structure"]
-    assert math.isnan(r.overlap_ab) and CrossSideResult.from_json(r.to_json()) == r
+    assert passes(r, CrossSideConfig()) == ["cross_side_structure"]  # the reference checks pass
+    assert passes(r, EVERY_POINT) == []
+    assert math.isnan(r.structure_overlap_ab) and CrossSideResult.from_json(r.to_json()) == r
 
 
 def test_dominant_planes_leave_the_column_and_are_deterministic():

@@ -55,6 +55,6 @@ def test_planes_only_sides_fail_on_structure_and_pass_with_every_point():
     cfg = VerifyConfig()
     cross = cross_side_check(pts, conf, pts + 0.002, conf, cfg.cross_side)
     assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, cross, cfg) == (False, ["cross_side_structure"])
-    ref = VerifyConfig(cross_side=CrossSideConfig(structure_only=False))
+    ref = VerifyConfig(cross_side=CrossSideConfig(structure_check=False))
     every = cross_side_check(pts, conf, pts + 0.002, conf, ref.cross_side)
     assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, every, ref) == (True, [])

@@ -3,11 +3,11 @@
 Inputs come from one joint prediction: attachment residuals ``err_a``/``err_b`` (mean point distance after
 the attachment fits H_a, H_b, in block units, about metres), the induced loop scale ``s_ab = s_b / s_a``,
 per-side rig acceptance (accepted 3/4-view rig groups / eligible complete panoramas) and the dense
-cross-side check in the joint frame (by default on the points off each side's dominant planes only,
-``verify.cross_side.structure_only``). Every failing check adds a reason, in this fixed order:
-``alignment_error_a, alignment_error_b, scale, rig_acceptance_a, rig_acceptance_b, cross_side_*``
-(``cross_side_structure`` when a side has too little structure off its planes). Non-finite values fail
-their check (fail closed).
+cross-side check in the joint frame (by default with its structure check: the points off each side's
+dominant planes must overlap too, ``verify.cross_side.structure_check``). Every failing check adds a
+reason, in this fixed order: ``alignment_error_a, alignment_error_b, scale, rig_acceptance_a,
+rig_acceptance_b, cross_side_*`` (``cross_side_structure*`` last). Non-finite values fail their check
+(fail closed).
 """
 from __future__ import annotations
 
