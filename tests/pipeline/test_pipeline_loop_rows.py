@@ -5,7 +5,7 @@ from rigor.geometry.sim3 import Sim3
 from rigor.method.graph import LoopDecision
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.method.loops.verify import LoopVerification
-from rigor.pipeline.export.outputs import GRAPH_COLUMNS, loop_rows, write_csv
+from rigor.pipeline.export.outputs import GRAPH_COLUMNS, TRUTH_COLUMNS, loop_rows, write_csv
 from rigor.pipeline.payloads import VerifiedLoop
 
 
@@ -30,7 +30,7 @@ def test_graph_columns_come_last_and_hold_the_decision(tmp_path):
     rows = loop_rows(cands, vers, graph)
     cols = list(rows[0])
     assert all(list(r) == cols for r in rows)
-    assert tuple(cols[-len(GRAPH_COLUMNS):]) == GRAPH_COLUMNS
+    assert tuple(cols[-len(GRAPH_COLUMNS) - 2:]) == GRAPH_COLUMNS + TRUTH_COLUMNS
     assert cols[:8] == ["pano_a", "pano_b", "view_a", "view_b", "shift", "score", "view_scores", "verified"]
     assert cols.index("block_a") < cols.index("accepted") < cols.index("graph_consistent")
     assert rows[0]["graph_kept"] is None and rows[2]["graph_kept"] is None  # not verified / not accepted

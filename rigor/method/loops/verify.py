@@ -33,7 +33,7 @@ from rigor.method.repair.rig_fit import RepairResult, repair_block
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here, and the unit hands verify_loop a config with only these.
-VERSION = "2"
+VERSION = "3"
 CONFIG_SECTIONS = ("verify", "align", "repair")
 
 

@@ -14,16 +14,19 @@ import numpy as np
 
 from rigor.core.numerics import finite_or_none
 from rigor.core.records import to_json
+from rigor.eval.loop_truth import loop_truth
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.views import N_VIEWS
 from rigor.geometry.so3 import proj_so3
 from rigor.geometry.views import view_rotations
 from rigor.io.capture import Capture
-from rigor.io.tum import Trajectory, write_tum
+from rigor.io.tum import Trajectory, read_tum, write_tum
 from rigor.method.blocks import Block, owner_of_view
 from rigor.method.graph import LoopDecision
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.payloads import VerifiedLoop
+
+TRUTH_COLUMNS = ("gt_distance_m", "true_loop")  # loops.csv's last columns (empty without ground truth)
 
 
 def view_poses(blocks: list[Block], T_repaired: dict[int, np.ndarray], G: list[Sim3], n_views: int) -> np.ndarray:
@@ -67,11 +70,13 @@ def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: 
                                                 K_views[:, 1, 2]], 1), fmt="%.6f", header="fx fy cx cy")
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """Rows of flat dicts -> CSV (columns in first-seen order; lists as JSON)."""
+def write_csv(path: Path, rows: list[dict], last: tuple[str, ...] = ()) -> None:
+    """Rows of flat dicts -> CSV (columns in first-seen order, those named in ``last`` at the end; lists as
+    JSON)."""
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
+    cols = [c for c in cols if c not in last] + [c for c in last if c in cols]
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
@@ -83,13 +88,25 @@ GRAPH_COLUMNS = ("graph_consistent", "graph_kept", "graph_chain_chi2", "graph_re
                  "graph_residual_after", "graph_reason")
 
 
+def candidate_truth(capture: Capture, pairs: list[tuple[int, int]]) -> dict[tuple[int, int], dict] | None:
+    """GT distance and ``true_loop`` of each candidate pair (``rigor.eval.loop_truth``), None without GT."""
+    gt = capture.ground_truth
+    if gt is None:
+        return None
+    traj = read_tum(capture.gt_path(gt.trajectory))
+    truth = loop_truth(pairs, capture.timestamps(), traj.timestamps_s, traj.positions)
+    return {(t.pano_a, t.pano_b): t.to_json() for t in truth}
+
+
 def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop],
-              graph_loops: list[LoopDecision] | None = None) -> list[dict]:
+              graph_loops: list[LoopDecision] | None = None,
+              truth: dict[tuple[int, int], dict] | None = None) -> list[dict]:
     """loops.csv (a published layout): one row per retrieval candidate, joined with its verification when it
-    was verified and with the pose graph's decision (matched by panorama pair) when it was accepted;
-    non-finite errors and scales are empty, ranges are global view ids ``[start, stop)``. Every row has
-    every column (None where it does not apply), in one order with the graph columns (:data:`GRAPH_COLUMNS`)
-    last, so loops.csv keeps its columns whichever row comes first."""
+    was verified, with the pose graph's decision (matched by panorama pair) when it was accepted, and with
+    its ground truth (:data:`TRUTH_COLUMNS`, None without ``truth``); non-finite errors and scales are
+    empty, ranges are global view ids ``[start, stop)``. Every row has every column (None where it does not
+    apply), in one order: the graph columns (:data:`GRAPH_COLUMNS`), then the truth columns, last, so
+    loops.csv keeps its columns whichever row comes first."""
     by_pair = {(v.candidate.pano_a, v.candidate.pano_b): v for v in verifications}
     decided = {(d.info.get("pano_a"), d.info.get("pano_b")): d for d in graph_loops or []}
     rows = []
@@ -115,9 +132,11 @@ def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop]
                     "graph_chain_chi2": finite_or_none(d.chain_chi2),
                     "graph_residual_before": finite_or_none(d.residual_before),
                     "graph_residual_after": finite_or_none(d.residual_after), "graph_reason": d.reason})
+        t = (truth or {}).get((c.pano_a, c.pano_b), {})
+        row.update({k: t.get(k) for k in TRUTH_COLUMNS})
         rows.append(row)
     cols: list[str] = []
     for r in sorted(rows, key=lambda r: not r["verified"]):  # a verified row's order, whichever comes first
-        cols += [k for k in r if k not in cols and k not in GRAPH_COLUMNS]
-    cols += GRAPH_COLUMNS
+        cols += [k for k in r if k not in cols and k not in GRAPH_COLUMNS + TRUTH_COLUMNS]
+    cols += GRAPH_COLUMNS + TRUTH_COLUMNS
     return [{k: r.get(k) for k in cols} for r in rows]

@@ -17,7 +17,8 @@ from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.export.outputs import loop_rows, panorama_poses, view_poses, write_csv, write_pose_files
+from rigor.pipeline.export.outputs import (TRUTH_COLUMNS, candidate_truth, loop_rows, panorama_poses, view_poses,
+                                          write_csv, write_pose_files)
 from rigor.pipeline.export.report import ReportInputs, loop_graph_svg, trajectory_svg, write_report
 from rigor.pipeline.payloads import AlignEdge, BlockRepairs, FusedCloud, PoseGraph, VerifiedLoop
 from rigor.pipeline.units_back import read_alignment, read_cloud, read_graph, read_repair
@@ -78,7 +79,8 @@ def export_outputs(ctx: RunContext, res: RunResults) -> ReportInputs:
         pre = view_poses(res.blocks, T_rep, list(res.graph.G_pre_loop), n_views)
         write_pose_files(out, ctx.capture, pre, res.K_views, suffix="_pre_loop")
         np.savetxt(out / "camera_poses_pre_loop.txt", pre.reshape(-1, 16), fmt="%.9g")
-    rows = loop_rows(res.candidates, res.verifications, list(res.graph.result.loops))
+    truth = candidate_truth(ctx.capture, [(c.pano_a, c.pano_b) for c in res.candidates])
+    rows = loop_rows(res.candidates, res.verifications, list(res.graph.result.loops), truth)
     write_csv(out / "loops.csv", rows)
     write_csv(out / "rig_repair.csv", [to_json(r) for r in res.repair.rows])
     write_ply(out / "reconstruction.ply", res.cloud.points, res.cloud.colors)
@@ -118,7 +120,7 @@ def report_inputs(ctx: RunContext, res: RunResults, summary: dict, rows: list[di
         trajectory=trajectory_svg(centres, loops), graph=loop_graph_svg(len(res.blocks), block_loops),
         repair_stats=[{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
         loop_rows=[{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons",
-                                          "graph_kept", "graph_reason")}
+                                          "graph_kept", "graph_reason") + TRUTH_COLUMNS}
                    for r in rows])
 
 
