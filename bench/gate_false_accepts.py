@@ -43,6 +43,8 @@ from rigor.pipeline.units_front import blocks_of, load_prediction, n_chunks, pre
 from rigor.pipeline.units_loops import describe_chunk, joint_predict, retrieve  # noqa: E402
 
 FAR_M, NEAR_M = 3.0, 1.5
+CROSS_COLUMNS = ("overlap_ab", "overlap_ba", "mutual_median_m", "n_structure_a", "n_structure_b",
+                 "structure_overlap_ab", "structure_overlap_ba")
 DEFAULT_VARIANTS = {"reference": {"verify.cross_side.structure_check": False}, "structure": {}}
 
 
@@ -136,8 +138,7 @@ def main() -> int:
             row[f"{name}_ms"] = 1000 * (time.perf_counter() - t0)
             row[f"{name}_accepted"] = res.accepted
             row[f"{name}_reasons"] = ";".join(res.reasons)
-            row.update({f"{name}_{k}": res.cross_side.get(k) for k in ("overlap_ab", "overlap_ba", "mutual_median_m",
-                                                                       "n_structure_a", "n_structure_b")})
+            row.update({f"{name}_{k}": res.cross_side.get(k) for k in CROSS_COLUMNS})
         rows.append(row)
         print(f"  {i + 1}/{len(jobs)} {row['pano_a']}<->{row['pano_b']} gt {t.gt_distance_m:.1f} m "
               + " ".join(f"{n}={'A' if row[f'{n}_accepted'] else '-'}" for n in cfgs), file=sys.stderr)
