@@ -33,23 +33,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rigor.method.align import align_blocks
 from rigor.backends.classical import ClassicalDescriptor
-from rigor.core.prediction import ViewInput
-from rigor.method.blocks import make_blocks
 from rigor.config import load_config
-from rigor.method.fuse.fusion import StreamingFusion, owned_local, owner_points
+from rigor.core.prediction import ViewInput
 from rigor.io.images import read_equirect
 from rigor.io.readers import open_capture
-from rigor.method.loops.jobs import loop_jobs
-from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
+from rigor.method.align import align_blocks
+from rigor.method.blocks import make_blocks
+from rigor.method.fuse.fusion import StreamingFusion, owned_local, owner_points
 from rigor.method.graph import LoopEdge, optimize_pose_graph
-from rigor.method.render import equirect_to_views
+from rigor.method.loops.jobs import loop_jobs
 from rigor.method.loops.retrieval import cyclic_candidates
+from rigor.method.loops.verify import verify_loop
+from rigor.method.render import equirect_to_views
 from rigor.method.repair.rig_fit import repair_block
+from rigor.pipeline.arrays import prediction_from_arrays, prediction_to_arrays
 from rigor.synthetic.capture_writer import synthesize_capture
 from rigor.synthetic.simulator import SimulatedPredictor
-from rigor.method.loops.verify import verify_loop
 
 W, H = 504, 336
 

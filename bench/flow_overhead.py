@@ -76,8 +76,8 @@ def demo_config():
 def warm_imports() -> None:
     import rigor.eval.evaluate  # noqa: F401
     import rigor.method.fuse.fusion  # noqa: F401
-    import rigor.pipeline.run  # noqa: F401
     import rigor.method.graph  # noqa: F401
+    import rigor.pipeline.run  # noqa: F401
     import rigor.synthetic.simulator  # noqa: F401
 
 

@@ -54,11 +54,11 @@ def synthetic_block(block, rng):
 
 
 def child(n_panoramas: int) -> dict:
-    from rigor.method.blocks import make_blocks
     from rigor.config.stages import FusionConfig
-    from rigor.method.fuse.fusion import StreamingFusion, owned_local, owner_points
     from rigor.geometry.sim3 import Sim3
     from rigor.io.ply import write_ply
+    from rigor.method.blocks import make_blocks
+    from rigor.method.fuse.fusion import StreamingFusion, owned_local, owner_points
 
     cfg = FusionConfig()
     rng = np.random.default_rng(0)

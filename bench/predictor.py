@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rigor.backends import device as dev  # noqa: E402
 from rigor.backends.da3 import DA3Predictor, build_network  # noqa: E402
-from rigor.core.prediction import ViewInput  # noqa: E402
 from rigor.config.backends import DA3Config  # noqa: E402
+from rigor.core.prediction import ViewInput  # noqa: E402
 
 PRESETS = {"small": "da3-small", "base": "da3-base", "large": "da3-large", "giant": "da3-giant",
            "nested": "da3nested-giant-large"}

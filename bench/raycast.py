@@ -10,18 +10,15 @@ import argparse
 import datetime
 import os
 import platform
-import time
 
 import numpy as np
+from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
 
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.views import pano_rotation_from_heading
 from rigor.synthetic.loopworld import loop_world_params
 from rigor.synthetic.raycast import Renderer, equirect_dirs_flat, rotate_dirs
 from rigor.synthetic.worlds import world_from_params
-from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
-
-
 
 
 def main() -> None:

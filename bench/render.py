@@ -14,12 +14,10 @@ import time
 
 import cv2
 import numpy as np
+from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
 
 from rigor.config.stages import RenderConfig
 from rigor.method.render import _maps, _remap_maps, equirect_mask_to_views, equirect_to_views
-from common import median_ms  # bench/common.py (scripts run as bench/<name>.py)
-
-
 
 
 def main() -> None:

@@ -28,9 +28,9 @@ from typing import Sequence
 import numpy as np
 
 from rigor.backends import device as dev
-from rigor.core.prediction import BlockPrediction, ViewInput
 from rigor.backends.weights import DA3_NESTED, KnownWeights, hash_and_verify, require_files, strict_load
 from rigor.config.backends import DA3Config
+from rigor.core.prediction import BlockPrediction, ViewInput
 from rigor.errors import BackendError, PredictionError, WeightsMissingError
 from rigor.geometry.poses import invert_pose, w2c_to_c2w
 

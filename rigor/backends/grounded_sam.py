@@ -21,9 +21,9 @@ from typing import Sequence
 import numpy as np
 
 from rigor.backends import device as dev
-from rigor.core.prediction import ViewInput
 from rigor.backends.weights import GROUNDING_DINO, SAM2, require_files
 from rigor.config.backends import GroundedSamConfig
+from rigor.core.prediction import ViewInput
 from rigor.errors import BackendError
 
 log = logging.getLogger(__name__)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rigor.errors import RigorError
 from rigor.core.descriptor_scores import pair_scores
+from rigor.errors import RigorError
 
 
 def average_precision(scores: np.ndarray, labels: np.ndarray) -> float:

@@ -33,7 +33,7 @@ from zarr.codecs import ZstdCodec
 from rigor.errors import ArtifactError
 from rigor.io.store_fs import StoreFS
 from rigor.io.store_keys import array_digest, canonical_json, chunks_for, make_key
-from rigor.io.store_lock import local_lock, lease_lock
+from rigor.io.store_lock import lease_lock, local_lock
 
 log = logging.getLogger(__name__)
 

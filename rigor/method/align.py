@@ -19,12 +19,12 @@ import math
 
 import numpy as np
 
-from rigor.core.prediction import BlockPrediction
-from rigor.method.blocks import Block, shared_views
-from rigor.core.numerics import nth_true, unravel_3d
 from rigor.config.stages import AlignConfig
+from rigor.core.numerics import nth_true, unravel_3d
+from rigor.core.prediction import BlockPrediction
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3
+from rigor.method.blocks import Block, shared_views
 from rigor.method.sim3_fit import AlignmentError, AlignResult, checked_sim3, irls_sim3
 
 log = logging.getLogger(__name__)

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from scipy.stats import chi2
 
 from rigor.config.stages import GraphConfig

@@ -10,13 +10,13 @@ import logging
 from functools import partial
 from typing import Callable
 
-from rigor.pipeline.units_back import align, fuse, graph, repair
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.export import collect_results, export_outputs, write_run_report
-from rigor.pipeline.units_loops import describe_chunk, joint_predict, jobs_from, retrieve, verify
 from rigor.pipeline.prepare import record_backends
+from rigor.pipeline.units_back import align, fuse, graph, repair
+from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, n_chunks, predict_block, render_chunk
+from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
 
 log = logging.getLogger(__name__)
 Mapper = Callable[[str, Callable, list[tuple]], list]

@@ -13,9 +13,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rigor.config.simulator import SimulatorConfig
-from rigor.geometry.views import N_VIEWS
 from rigor.geometry.camera import backproject_depth
 from rigor.geometry.so3 import so3_exp
+from rigor.geometry.views import N_VIEWS
 from rigor.synthetic.sim_errors import heading_rad, rot_about
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])

@@ -19,9 +19,9 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from rigor.core.prediction import BlockPrediction, ViewInput
 from rigor.config.simulator import SimulatorConfig
 from rigor.config.stages import RenderConfig
+from rigor.core.prediction import BlockPrediction, ViewInput
 from rigor.errors import BackendError
 from rigor.geometry.camera import intrinsics_from_hfov, scale_intrinsics
 from rigor.geometry.poses import invert_pose

@@ -33,8 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from rigor.synthetic.tour_motion import (WALK_SPEED_RANGE_MPS, YAW_RATE_MAX_DEG_S, sample_walk, smooth_route,
-                                         time_along)
+from rigor.synthetic.tour_motion import WALK_SPEED_RANGE_MPS, YAW_RATE_MAX_DEG_S, sample_walk, smooth_route, time_along
 from rigor.synthetic.tour_space import TourError, WalkableSpace, path_to, walkable_space
 from rigor.synthetic.trajectories import LOOP_CAMERA_HEIGHT_M, Walk
 

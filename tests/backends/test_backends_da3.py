@@ -11,13 +11,14 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("depth_anything_3")
 
+from da3_checkpoint import save_checkpoint  # noqa: E402
+
 from rigor.backends.da3 import DA3Predictor, build_network, extrinsics_to_block, resize_masks  # noqa: E402
 from rigor.backends.protocols import Predictor, ViewInput  # noqa: E402
 from rigor.config.backends import DA3Config  # noqa: E402
 from rigor.errors import BackendError, WeightsMissingError  # noqa: E402
 from rigor.geometry.camera import backproject_depth  # noqa: E402
 from rigor.geometry.poses import w2c_to_c2w  # noqa: E402
-from da3_checkpoint import save_checkpoint  # noqa: E402
 
 H, W, RES = 56, 84, 84  # 56x84 stays 56x84 at process_res 84 (both multiples of 14)
 

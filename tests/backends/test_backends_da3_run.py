@@ -14,6 +14,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("depth_anything_3")
 
 from da3_checkpoint import save_checkpoint  # noqa: E402
+
 from rigor.backends.da3 import build_network  # noqa: E402
 from rigor.cli import main  # noqa: E402
 from rigor.io.ply import read_ply  # noqa: E402

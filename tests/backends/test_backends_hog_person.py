@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rigor.backends.maskers import HogPersonMasker, hog_available
-from rigor.core.prediction import ViewInput
 from rigor.config.stages import RenderConfig
+from rigor.core.prediction import ViewInput
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.views import pano_rotation_from_heading
 from rigor.method.render import view_intrinsics

@@ -7,8 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from rigor.backends.maskers import (HogPersonMasker, NoneMasker, OracleMasker, StaticMaskMasker,
-                                    hog_available)
+from rigor.backends.maskers import HogPersonMasker, NoneMasker, OracleMasker, StaticMaskMasker, hog_available
 from rigor.backends.protocols import Masker, ViewInput
 from rigor.config.stages import RenderConfig
 from rigor.errors import BackendError

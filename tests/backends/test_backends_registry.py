@@ -20,7 +20,6 @@ from rigor.io.capture import Capture, Panorama
 from rigor.method.render import equirect_mask_to_views
 from rigor.synthetic.capture_writer import synthesize_capture
 
-
 # Run in a fresh interpreter: in a full test run an earlier test has usually imported torch already, which made
 # an in-process check of sys.modules vacuous. Prints what was built and every module the interpreter loaded.
 _BUILD_DEFAULTS = """

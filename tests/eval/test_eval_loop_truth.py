@@ -8,8 +8,8 @@ import pytest
 from rigor.cli.ablate import loop_truth_counts
 from rigor.eval.config import EvalError
 from rigor.eval.loop_truth import TRUE_LOOP_DISTANCE_M, accepted_truth_counts, gt_positions_at, loop_truth
-from rigor.io.capture import Capture, GroundTruth, Panorama
 from rigor.geometry.sim3 import Sim3
+from rigor.io.capture import Capture, GroundTruth, Panorama
 from rigor.io.tum import Trajectory, write_tum
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.method.loops.verify import LoopVerification

@@ -17,8 +17,8 @@ from datetime import datetime
 from pathlib import Path
 
 import pytest
-
 from flows_cases import OUTPUTS, small_config
+
 from rigor.io import runlog
 from rigor.io.store import ArtifactStore
 

@@ -6,14 +6,14 @@ import json
 import numpy as np
 import pytest
 
-from rigor.method.align import align_blocks, block_correspondences, pose_sim3
-from rigor.core.prediction import BlockPrediction
-from rigor.method.blocks import make_blocks
 from rigor.config.stages import AlignConfig
+from rigor.core.prediction import BlockPrediction
 from rigor.geometry.camera import backproject_depth, intrinsics_from_hfov
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import rotation_angle_deg, so3_exp
+from rigor.method.align import align_blocks, block_correspondences, pose_sim3
+from rigor.method.blocks import make_blocks
 from rigor.method.sim3_fit import AlignmentError, irls_sim3, weighted_sim3
 
 H, W = 24, 36

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from rigor.method.blocks import Block, make_blocks, owner_of_view, shared_views
 from rigor.errors import ConfigError
+from rigor.method.blocks import Block, make_blocks, owner_of_view, shared_views
 
 LAYOUTS = [(32, 16), (24, 12), (40, 20), (32, 24), (12, 4), (8, 4), (32, 12)]
 

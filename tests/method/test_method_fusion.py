@@ -4,13 +4,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rigor.method.blocks import make_blocks
-from rigor.method.fuse.cleanup import occupancy_cleanup, occupancy_cleanup_with_stats
 from rigor.config.stages import FusionConfig
-from rigor.method.fuse.fusion import StreamingFusion, fusion_threshold, owned_local, owner_points
 from rigor.geometry.camera import backproject_depth, intrinsics_from_hfov
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import rot_z
+from rigor.method.blocks import make_blocks
+from rigor.method.fuse.cleanup import occupancy_cleanup, occupancy_cleanup_with_stats
+from rigor.method.fuse.fusion import StreamingFusion, fusion_threshold, owned_local, owner_points
 
 H, W = 6, 8
 

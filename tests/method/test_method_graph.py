@@ -3,8 +3,8 @@
 import gtsam
 import numpy as np
 import pytest
-
 from graph_walks import ate, false_loop_Z, noisy_sequential, rectangle_walk, relative, true_loop_Z
+
 from rigor.config import load_config
 from rigor.config.stages import GraphConfig
 from rigor.errors import RigorError

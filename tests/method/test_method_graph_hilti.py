@@ -4,8 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from graph_walks import ate, noisy_sequential, simulated_false_loop_Z, true_loop_Z, tum_blocks
+
 from rigor.config.stages import GraphConfig
 from rigor.method.graph import LoopEdge, chain, optimize_pose_graph
 

@@ -6,8 +6,8 @@ import pytest
 
 from rigor.config.stages import GraphConfig
 from rigor.geometry.sim3 import Sim3
-from rigor.method.sim3_fit import AlignResult
 from rigor.method.graph_information import AlignEvidence, EdgeSigmas, loop_sigmas, sequential_sigmas, unit_sigmas
+from rigor.method.sim3_fit import AlignResult
 
 CFG = GraphConfig()
 INFO = CFG.information

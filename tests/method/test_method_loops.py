@@ -1,8 +1,8 @@
 """Candidate -> block pairs and joint windows, and per-block-pair dedupe."""
 import random
 
-from rigor.method.blocks import make_blocks, owner_of_view
 from rigor.config.stages import VerifyConfig
+from rigor.method.blocks import make_blocks, owner_of_view
 from rigor.method.loops.jobs import loop_jobs, window_in_block
 from rigor.method.loops.retrieval import LoopCandidate
 

@@ -28,10 +28,10 @@ import pytest
 
 from rigor.config import PRESETS as PRESET_OVERRIDES
 from rigor.config import load_config
+from rigor.eval.retrieval_ap import retrieval_ap
 from rigor.geometry.camera import intrinsics_from_hfov
 from rigor.io.readers import open_capture
 from rigor.io.store import ArtifactStore
-from rigor.eval.retrieval_ap import retrieval_ap
 from rigor.synthetic import sim_joint as J
 from rigor.synthetic.sim_gt import CaptureGroundTruth
 

@@ -6,15 +6,15 @@ import json
 import numpy as np
 import pytest
 
-from rigor.core.prediction import BlockPrediction
 from rigor.config.stages import RepairConfig
+from rigor.core.prediction import BlockPrediction
 from rigor.errors import PredictionError
 from rigor.geometry.camera import intrinsics_from_hfov, pixel_rays
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.so3 import rot_x, rot_y, rot_z, so3_exp
 from rigor.geometry.views import view_rotations
-from rigor.method.repair.rig_fit import center_threshold, fit_rig, repair_block
 from rigor.method.repair.overlap import validate_repair
+from rigor.method.repair.rig_fit import center_threshold, fit_rig, repair_block
 
 TILT = rot_x(np.radians(4.0)) @ rot_z(np.radians(-3.0)) @ rot_y(0.7)  # common tilt + heading of the rig
 CENTER = np.array([0.4, -0.2, 1.3])

@@ -7,15 +7,15 @@ import math
 
 import numpy as np
 
-from rigor.core.prediction import BlockPrediction
-from rigor.method.blocks import Block
 from rigor.config import load_config
+from rigor.core.prediction import BlockPrediction
 from rigor.geometry.camera import intrinsics_from_hfov
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.so3 import rot_x, rot_z
 from rigor.geometry.views import pano_rotation_from_heading, view_poses_from_pano
-from rigor.method.repair.rig_fit import repair_block
+from rigor.method.blocks import Block
 from rigor.method.loops.verify import LoopVerification, attach, block_target, consistent_views
+from rigor.method.repair.rig_fit import repair_block
 
 H, W = 24, 32
 BLOCK = Block(0, 0, 32, 0, 32)  # panoramas 0..7

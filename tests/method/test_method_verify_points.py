@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from rigor.core.prediction import BlockPrediction
 from rigor.config.stages import CrossSideConfig
-from rigor.method.loops.cross_side import cross_side_check, even_indices
+from rigor.core.prediction import BlockPrediction
 from rigor.geometry.camera import intrinsics_from_hfov
 from rigor.geometry.so3 import rot_y
+from rigor.method.loops.cross_side import cross_side_check, even_indices
 from rigor.method.loops.verify import preselected_points, world_points
 
 

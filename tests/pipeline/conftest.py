@@ -4,7 +4,6 @@ import pytest
 from rigor.synthetic.capture_writer import synthesize_capture
 
 
-
 @pytest.fixture(scope="session")
 def small_capture(tmp_path_factory):
     """24 panoramas of the loop world at 256x128 (6 blocks, no loop candidates)."""

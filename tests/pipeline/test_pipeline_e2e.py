@@ -5,11 +5,10 @@ import shutil
 
 import numpy as np
 import pytest
+from pipeline_fixtures import TINY
 
 from rigor.cli import main
 from rigor.io.tum import read_tum
-
-from pipeline_fixtures import TINY
 
 OUTPUTS = ("reconstruction.ply", "trajectory.tum", "views.tum", "views.csv", "camera_poses.txt", "loops.csv",
            "rig_repair.csv", "report.html")

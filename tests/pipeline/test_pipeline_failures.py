@@ -4,12 +4,11 @@ import json
 
 import numpy as np
 import pytest
+from pipeline_fixtures import TINY
 
 import rigor.backends.registry as registry
-from rigor.core.prediction import BlockPrediction
 from rigor.cli import main
-
-from pipeline_fixtures import TINY
+from rigor.core.prediction import BlockPrediction
 
 
 class Faulty:

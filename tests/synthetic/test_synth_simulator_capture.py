@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rigor.core.prediction import ViewInput
 from rigor.config.simulator import SimulatorConfig
 from rigor.config.stages import RenderConfig
+from rigor.core.prediction import ViewInput
 from rigor.geometry.poses import invert_pose
 from rigor.geometry.views import view_poses_from_pano
 from rigor.io.tum import read_tum

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist
 
-from rigor.io.tum import Trajectory, read_tum, write_tum
-from rigor.geometry.so3 import rot_z
 from rigor.geometry.poses import pose_from_rt
+from rigor.geometry.so3 import rot_z
+from rigor.io.tum import Trajectory, read_tum, write_tum
 from rigor.synthetic.loopworld import loop_world_params
 from rigor.synthetic.trajectories import loop_walk, tum_walk
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+from rigor.config.stages import VerifyConfig
 from rigor.geometry.views import N_VIEWS
 from rigor.method.blocks import Block, owner_of_view
-from rigor.config.stages import VerifyConfig
 from rigor.method.loops.retrieval import LoopCandidate
 
 log = logging.getLogger(__name__)

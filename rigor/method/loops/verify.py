@@ -17,19 +17,19 @@ from typing import Sequence
 
 import numpy as np
 
-from rigor.method.align import block_correspondences
-from rigor.method.sim3_fit import AlignmentError, irls_sim3
+from rigor.config import RigorConfig
 from rigor.core.prediction import BlockPrediction
 from rigor.core.records import JsonRecord, null_as
-from rigor.method.blocks import Block
-from rigor.config import RigorConfig
-from rigor.method.loops.cross_side import cross_side_check, even_indices
-from rigor.method.loops.gate import gate_loop
 from rigor.geometry.camera import backproject_depth
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.views import N_VIEWS
+from rigor.method.align import block_correspondences
+from rigor.method.blocks import Block
+from rigor.method.loops.cross_side import cross_side_check, even_indices
+from rigor.method.loops.gate import gate_loop
 from rigor.method.loops.jobs import LoopJob
 from rigor.method.repair.rig_fit import RepairResult, repair_block
+from rigor.method.sim3_fit import AlignmentError, irls_sim3
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here, and the unit hands verify_loop a config with only these.

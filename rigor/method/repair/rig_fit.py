@@ -18,8 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
-from rigor.core.prediction import BlockPrediction
 from rigor.config.stages import RepairConfig
+from rigor.core.prediction import BlockPrediction
 from rigor.errors import PredictionError
 from rigor.geometry.poses import pose_from_rt
 from rigor.geometry.so3 import proj_so3, rotation_angle_deg

@@ -16,9 +16,8 @@ from rigor.core.numerics import finite_or_none
 from rigor.core.records import to_json
 from rigor.eval.loop_truth import loop_truth
 from rigor.geometry.sim3 import Sim3
-from rigor.geometry.views import N_VIEWS
 from rigor.geometry.so3 import proj_so3
-from rigor.geometry.views import view_rotations
+from rigor.geometry.views import N_VIEWS, view_rotations
 from rigor.io.capture import Capture
 from rigor.io.tum import Trajectory, read_tum, write_tum
 from rigor.method.blocks import Block, owner_of_view
