@@ -2,26 +2,11 @@
 shifts, gap, NMS, non-finite pairs, candidate JSON."""
 import numpy as np
 import pytest
+from descriptor_helpers import random_desc, revisit, unit  # noqa: F401  (tests/descriptor_helpers.py)
 
 from rigor.config.stages import RetrievalConfig
 from rigor.errors import RigorError
 from rigor.method.loops.retrieval import LoopCandidate, capture_nms, cyclic_candidates, retrieve, single_view_candidates
-
-
-def unit(x):
-    return (x / np.linalg.norm(x, axis=-1, keepdims=True)).astype(np.float32)
-
-
-def random_desc(P, D=32, seed=0):
-    return unit(np.random.default_rng(seed).normal(size=(P, 4, D)))
-
-
-def revisit(desc, t, s, q, noise=0.05, seed=1):
-    """Make panorama s a revisit of t under cyclic shift q: z_s^{(v+q)%4} ~ z_t^v."""
-    rng = np.random.default_rng(seed)
-    for v in range(4):
-        desc[s, (v + q) % 4] = unit(desc[t, v] + noise * rng.normal(size=desc.shape[2]))
-    return desc
 
 
 def brute_force(desc, cfg):
