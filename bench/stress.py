@@ -4,7 +4,7 @@ Usage::
 
     python bench/stress.py --hilti DIR --out STRESS [--walks NAME ...] [--tour PLAN:LENGTH:REVISITS:SEED ...]
         [--presets sequential paper] [--reference-preset paper-reference-graph] [--size 768x384]
-        [--true-loop-max-m 2.0] [--flow] [--plan-only]
+        [--true-loop-max-m 1.5] [--flow] [--plan-only]
 
 ``DIR`` holds the Hilti ``floorplans/`` and ``groundtruth/``. The default walks (``--walks`` picks some by
 name, ``--tour`` replaces them with tours of your own) are eight tours of 150-400 m with 2-4 revisits on
@@ -14,9 +14,9 @@ capture is reused). Each walk is then run like ``rigor ablate CAPTURE --preset f
 machinery: fast sizes under every preset), all walks sharing one artifact store ``STRESS/artifacts``, so a
 rerun only recomputes what changed. A preset that does not exist (the reference graph while it is being
 added) is skipped with a message. Writes ``STRESS/stress.md`` and ``stress.json``: walk, length, panoramas,
-ATE per preset, accepted loops per preset and, when the run's loops.csv has a ``true_loop`` column (or
-``gt_distance_m``, true when <= ``--true-loop-max-m``), true/false accepted loops; plus synth and run wall
-times per walk. ``--plan-only`` plans every walk (no rendering) and prints lengths and panorama counts.
+ATE per preset, accepted loops per preset and, from the run's loops.csv (``gt_distance_m``, ``true_loop``,
+``graph_kept``), the true/false accepted loops, the false ones still in the final graph and the largest GT
+distance of a kept loop; plus synth and run wall times per walk. ``--plan-only`` plans every walk (no rendering) and prints lengths and panorama counts.
 
 Panorama size: 768x384 by default. Measured on one tour (``--tour floor_1:90:1:0``: 90 m, 1 revisit, 252
 panoramas; 2 shared cores, load 4-6; wall / process CPU seconds per panorama), presets sequential + paper:
@@ -122,8 +122,11 @@ def run_presets(capture: Path, out: Path, presets: list[str], store: Path, flow:
     return json.loads((out / "ablation.json").read_text())
 
 
-def loop_truth(run_dir: Path, max_m: float) -> tuple[int, int] | None:
-    """(true, false) accepted loops of a run when its loops.csv says which are true; else None."""
+def loop_truth(run_dir: Path, max_m: float) -> dict | None:
+    """Accepted loops of a run by ground truth, when its loops.csv has it (else None): ``true`` / ``false``
+    (GT distance of the two panoramas <= / > ``max_m``, or the run's ``true_loop``), ``false_kept`` the false
+    ones still in the final pose graph (``graph_kept``; every accepted loop where the graph keeps all), and
+    ``max_kept_m`` the largest GT distance of a kept loop."""
     path = run_dir / "reconstruction" / "loops.csv"
     if not path.is_file():
         return None
@@ -131,13 +134,16 @@ def loop_truth(run_dir: Path, max_m: float) -> tuple[int, int] | None:
         reader = csv.DictReader(f)
         rows = [r for r in reader if str(r.get("accepted", "")).strip().lower() in TRUE]
         cols = set(reader.fieldnames or [])
-    if "true_loop" in cols:
-        true = [str(r["true_loop"]).strip().lower() in TRUE for r in rows]
-    elif "gt_distance_m" in cols:
-        true = [float(r["gt_distance_m"]) <= max_m for r in rows if r["gt_distance_m"] not in ("", None)]
-    else:
+    if "gt_distance_m" not in cols:
         return None
-    return sum(true), len(true) - sum(true)
+    rows = [r for r in rows if r["gt_distance_m"] not in ("", None)]
+    dist = [float(r["gt_distance_m"]) for r in rows]
+    true = [str(r["true_loop"]).strip().lower() in TRUE if "true_loop" in cols else d <= max_m
+            for r, d in zip(rows, dist)]
+    kept = [str(r.get("graph_kept", "True")).strip().lower() in TRUE for r in rows]
+    return {"true": sum(true), "false": len(true) - sum(true),
+            "false_kept": sum(k and not t for k, t in zip(kept, true)),
+            "max_kept_m": max((d for d, k in zip(dist, kept) if k), default=None)}
 
 
 def walk_length_m(capture: Path) -> tuple[float, int]:
@@ -163,11 +169,14 @@ def stress_row(spec: WalkSpec, capture: Path, out: Path, presets: list[str], tim
 
 def markdown(rows: list[dict], presets: list[str]) -> str:
     head = ["walk", "length m", "panoramas"] + [f"ATE {p} [m]" for p in presets] + \
-           [f"loops {p} (true/false)" for p in presets] + ["synth s", "run s"]
+           [f"loops {p}: true/false, false kept, max kept m" for p in presets] + ["synth s", "run s"]
 
     def loops(r, p):
         n, tf = r[f"loops:{p}"], r[f"true_false:{p}"]
-        return "-" if n is None else (f"{n} ({tf[0]}/{tf[1]})" if tf else str(n))
+        if n is None or not tf:
+            return "-" if n is None else str(n)
+        far = "-" if tf["max_kept_m"] is None else f"{tf['max_kept_m']:.1f}"
+        return f"{n}: {tf['true']}/{tf['false']}, {tf['false_kept']}, {far}"
 
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -226,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="presets to run (REFERENCE = --reference-preset)")
     ap.add_argument("--reference-preset", default="paper-reference-graph", help="the reference graph's preset")
     ap.add_argument("--size", default="768x384", help="panorama size WxH of the captures")
-    ap.add_argument("--true-loop-max-m", type=float, default=2.0, help="gt_distance_m of a true loop")
+    ap.add_argument("--true-loop-max-m", type=float, default=1.5, help="gt_distance_m of a true loop (no true_loop column)")
     ap.add_argument("--flow", action="store_true", help="run through the Prefect flow (default: direct)")
     ap.add_argument("--plan-only", action="store_true", help="only plan the walks and print their sizes")
     args = ap.parse_args(argv)
