@@ -97,8 +97,12 @@ def test_descriptor_change_reruns_describe_and_after(reference, tmp_path):
     assert calls[0] == statuses(out).get("joint", {}).get("executed", 0)
     jobs_changed = [u.key for u in new.values() if u.stage == "verify"] != \
                    [u.key for u in old.values() if u.stage == "verify"]  # in plan order: the graph's inputs
-    for stage in ("graph", "fuse"):
-        assert new[stage].status == ("executed" if jobs_changed else "reused"), stage
+    assert new["graph"].status == ("executed" if jobs_changed else "reused")
+    # fuse is keyed by G's content: it re-runs iff the graph moved a block (the robust graph may reject a
+    # new loop and leave G as it was); with repair reused, G moved iff the trajectory file changed
+    traj_changed = ((out / "reconstruction" / "trajectory.tum").read_bytes()
+                    != (reference / "reconstruction" / "trajectory.tum").read_bytes())
+    assert new["fuse"].status == ("executed" if traj_changed else "reused")
     # evaluate is keyed by the run's files (loops.csv holds the retrieval scores): re-run iff one changed
     files_changed = any((out / "reconstruction" / f).read_bytes() != (reference / "reconstruction" / f).read_bytes()
                         for f in RUN_FILES)
