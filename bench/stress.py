@@ -4,7 +4,7 @@ Usage::
 
     python bench/stress.py --hilti DIR --out STRESS [--walks NAME ...] [--tour PLAN:LENGTH:REVISITS:SEED ...]
         [--presets sequential paper] [--reference-preset paper-reference-graph] [--size 768x384]
-        [--true-loop-max-m 1.5] [--flow] [--plan-only]
+        [--flow] [--plan-only]
 
 ``DIR`` holds the Hilti ``floorplans/`` and ``groundtruth/``. The default walks (``--walks`` picks some by
 name, ``--tour`` replaces them with tours of your own) are eight tours of 150-400 m with 2-4 revisits on
@@ -48,9 +48,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 from rigor.cli import ablate  # noqa: E402
 from rigor.cli.synth import parse_size  # noqa: E402
 from rigor.config import PRESETS  # noqa: E402
+from rigor.eval.loop_truth import accepted_truth_counts  # noqa: E402
 from rigor.io.tum import read_tum  # noqa: E402
 
-TRUE = {"true", "1", "yes"}
+TRUE = {"True", "true"}  # how loops.csv writes a true bool
 GT_FILES = {"floor_1": "floor_1_2025-05-05_run_1.txt", "floor_2": "floor_2_2025-05-05_run_1.txt"}
 
 
@@ -122,28 +123,23 @@ def run_presets(capture: Path, out: Path, presets: list[str], store: Path, flow:
     return json.loads((out / "ablation.json").read_text())
 
 
-def loop_truth(run_dir: Path, max_m: float) -> dict | None:
-    """Accepted loops of a run by ground truth, when its loops.csv has it (else None): ``true`` / ``false``
-    (GT distance of the two panoramas <= / > ``max_m``, or the run's ``true_loop``), ``false_kept`` the false
-    ones still in the final pose graph (``graph_kept``; every accepted loop where the graph keeps all), and
-    ``max_kept_m`` the largest GT distance of a kept loop."""
+def loop_truth(run_dir: Path) -> dict | None:
+    """Accepted loops of a run by ground truth, from its loops.csv (None without the file or without GT):
+    ``true`` / ``false`` (its ``true_loop``: GT distance <= 1.5 m, counted by ``rigor ablate``'s own
+    :func:`accepted_truth_counts`), ``false_kept`` the false ones still in the final pose graph
+    (``graph_kept``) and ``max_kept_m`` the largest GT distance of a kept loop."""
     path = run_dir / "reconstruction" / "loops.csv"
     if not path.is_file():
         return None
     with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        rows = [r for r in reader if str(r.get("accepted", "")).strip().lower() in TRUE]
-        cols = set(reader.fieldnames or [])
-    if "gt_distance_m" not in cols:
+        rows = list(csv.DictReader(f))
+    counts = accepted_truth_counts(rows)
+    if counts["n_loops_accepted_true"] is None:
         return None
-    rows = [r for r in rows if r["gt_distance_m"] not in ("", None)]
-    dist = [float(r["gt_distance_m"]) for r in rows]
-    true = [str(r["true_loop"]).strip().lower() in TRUE if "true_loop" in cols else d <= max_m
-            for r, d in zip(rows, dist)]
-    kept = [str(r.get("graph_kept", "True")).strip().lower() in TRUE for r in rows]
-    return {"true": sum(true), "false": len(true) - sum(true),
-            "false_kept": sum(k and not t for k, t in zip(kept, true)),
-            "max_kept_m": max((d for d, k in zip(dist, kept) if k), default=None)}
+    kept = [r for r in rows if r["accepted"] in TRUE and r["true_loop"] and r["graph_kept"] in TRUE]
+    return {"true": counts["n_loops_accepted_true"], "false": counts["n_loops_accepted_false"],
+            "false_kept": sum(1 for r in kept if r["true_loop"] not in TRUE),
+            "max_kept_m": max((float(r["gt_distance_m"]) for r in kept), default=None)}
 
 
 def walk_length_m(capture: Path) -> tuple[float, int]:
@@ -153,7 +149,7 @@ def walk_length_m(capture: Path) -> tuple[float, int]:
 
 
 def stress_row(spec: WalkSpec, capture: Path, out: Path, presets: list[str], times: dict[str, float],
-               ablation: list[dict], max_m: float) -> dict:
+               ablation: list[dict]) -> dict:
     """One row of the table: the walk, its size, wall/CPU seconds and, per preset, ATE and accepted loops."""
     length, n = walk_length_m(capture)
     row = {"walk": spec.name, "length_m": round(length, 1), "panoramas": n,
@@ -163,7 +159,7 @@ def stress_row(spec: WalkSpec, capture: Path, out: Path, presets: list[str], tim
         r = by_preset.get(p, {})
         row[f"ate_m:{p}"] = r.get("ate_rmse_m")
         row[f"loops:{p}"] = r.get("n_loops_accepted")
-        row[f"true_false:{p}"] = loop_truth(out / p, max_m)
+        row[f"true_false:{p}"] = loop_truth(out / p)
     return row
 
 
@@ -235,7 +231,6 @@ def main(argv: list[str] | None = None) -> int:
                     help="presets to run (REFERENCE = --reference-preset)")
     ap.add_argument("--reference-preset", default="paper-reference-graph", help="the reference graph's preset")
     ap.add_argument("--size", default="768x384", help="panorama size WxH of the captures")
-    ap.add_argument("--true-loop-max-m", type=float, default=1.5, help="gt_distance_m of a true loop (no true_loop column)")
     ap.add_argument("--flow", action="store_true", help="run through the Prefect flow (default: direct)")
     ap.add_argument("--plan-only", action="store_true", help="only plan the walks and print their sizes")
     args = ap.parse_args(argv)
@@ -252,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         run_dir = args.out / "runs" / capture.name
         ablation = run_presets(capture, run_dir, presets, args.out / "artifacts", args.flow)
         times.update(run_s=time.perf_counter() - t0, run_cpu_s=time.process_time() - c0)
-        rows.append(stress_row(spec, capture, run_dir, presets, times, ablation, args.true_loop_max_m))
+        rows.append(stress_row(spec, capture, run_dir, presets, times, ablation))
         print(progress_line(rows[-1], len(presets)), flush=True)
     table = markdown(rows, presets)
     (args.out / "stress.md").write_text(table + "\n")

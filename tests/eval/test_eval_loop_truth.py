@@ -89,7 +89,7 @@ def test_export_puts_the_truth_last_and_leaves_it_empty_without_ground_truth(tmp
     cands = [_candidate(0, 6), _candidate(0, 4)]  # the first is not verified: it sees fewer columns
     truth = {(t.pano_a, t.pano_b): t.to_json() for t in loop_truth([(0, 6), (0, 4)], PANO_T, GT_T, GT_P)}
     rows = loop_rows(cands, [_verification(0, 4, True)], truth=truth)
-    write_csv(tmp_path / "loops.csv", rows, last=TRUTH_COLUMNS)
+    write_csv(tmp_path / "loops.csv", rows)  # loop_rows puts the truth last
     with open(tmp_path / "loops.csv", newline="") as f:
         got = list(csv.DictReader(f))
     cols = list(got[0])

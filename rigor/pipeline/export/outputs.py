@@ -69,13 +69,11 @@ def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: 
                                                 K_views[:, 1, 2]], 1), fmt="%.6f", header="fx fy cx cy")
 
 
-def write_csv(path: Path, rows: list[dict], last: tuple[str, ...] = ()) -> None:
-    """Rows of flat dicts -> CSV (columns in first-seen order, those named in ``last`` at the end; lists as
-    JSON)."""
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Rows of flat dicts -> CSV (columns in first-seen order; lists as JSON)."""
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    cols = [c for c in cols if c not in last] + [c for c in last if c in cols]
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
