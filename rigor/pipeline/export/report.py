@@ -8,35 +8,42 @@ from pathlib import Path
 import numpy as np
 
 
-def _svg_polyline(xy: np.ndarray, to_px, colour: str, width: float = 1.5) -> str:
-    pts = " ".join(f"{x:.1f},{y:.1f}" for x, y in (to_px(p) for p in xy))
+def _svg_polyline(points: np.ndarray, to_px, colour: str, width: float = 1.5) -> str:
+    pts = " ".join(f"{x:.1f},{y:.1f}" for x, y in (to_px(p) for p in points))
     return f'<polyline points="{pts}" fill="none" stroke="{colour}" stroke-width="{width}"/>'
+
+
+# World = block 0's frame: an OpenCV camera of a gravity-aligned panorama, so y is vertical (down) and the
+# ground plane is (x, z) (docs/conventions.md). A top view plots those two axes.
+TOP_VIEW_AXES = (0, 2)
 
 
 def trajectory_svg(centres: np.ndarray, loops: list[tuple[int, int, bool]], gt: np.ndarray | None = None,
                    size: int = 640) -> str:
-    """Top view (x, y) of panorama centres; loop candidates as lines (green accepted, red rejected)."""
-    allp = centres[:, :2] if gt is None else np.vstack([centres[:, :2], gt[:, :2]])
+    """Top view (the ground plane x, z of the world frame) of panorama centres (P, 3); loop candidates as lines
+    (green accepted, red rejected)."""
+    ax = list(TOP_VIEW_AXES)
+    allp = centres[:, ax] if gt is None else np.vstack([centres[:, ax], gt[:, ax]])
     lo, hi = allp.min(0), allp.max(0)
     span = float(max(hi - lo)) or 1.0
     m = 20
 
     def to_px(p):
-        q = (np.asarray(p[:2]) - lo) / span * (size - 2 * m) + m
+        q = (np.asarray(p)[ax] - lo) / span * (size - 2 * m) + m
         return q[0], size - q[1]
 
     parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" style="background:#fff">']
     if gt is not None:
-        parts.append(_svg_polyline(gt[:, :2], to_px, "#999", 3))
-    parts.append(_svg_polyline(centres[:, :2], to_px, "#1f77b4"))
+        parts.append(_svg_polyline(gt, to_px, "#999", 3))
+    parts.append(_svg_polyline(centres, to_px, "#1f77b4"))
     for a, b, ok in loops:
         (x1, y1), (x2, y2) = to_px(centres[a]), to_px(centres[b])
         parts.append(f'<line x1="{x1:.1f}" y1="{y1:.1f}" x2="{x2:.1f}" y2="{y2:.1f}" '
                      f'stroke="{"#2ca02c" if ok else "#d62728"}" stroke-width="1" stroke-dasharray="{"" if ok else "4,3"}"/>')
     x0, y0 = to_px(centres[0])
     parts.append(f'<circle cx="{x0:.1f}" cy="{y0:.1f}" r="4" fill="#000"/>')
-    parts.append(f'<text x="10" y="15" font-size="12">scale bar: {span:.1f} m across; grey = ground truth (aligned),'
-                 ' blue = estimate, green/red = accepted/rejected loops</text></svg>')
+    legend = ("grey = ground truth (aligned), " if gt is not None else "") + "blue = estimate, green/red = accepted/rejected loops"
+    parts.append(f'<text x="10" y="15" font-size="12">{span:.1f} m across; {legend}</text></svg>')
     return "".join(parts)
 
 
