@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 CAPTURE_FORMAT = "rigor.capture/1"
 DEPTH_UNIT_M = 0.001
+_LATER_CAPTURE_FIELDS = ("frame_timestamps_s", "body_frame")
 
 
 class Panorama(BaseModel):
@@ -36,6 +37,9 @@ class Panorama(BaseModel):
     timestamp_s: float = Field(description="capture time in seconds (float64)")
     file: str = Field(description="image path relative to the capture root (or absolute)")
     frame_index: int | None = Field(default=None, description="frame number in a video source, if any")
+    R_pano_body: tuple[float, ...] | None = Field(
+        default=None, description="row-major 3x3 rotation from the capture's body frame (Capture.body_frame) into "
+        "this panorama's gravity-aligned frame (levelling and stitch rotation); None = the panorama frame itself")
 
 
 class GroundTruth(BaseModel):
@@ -59,6 +63,12 @@ class Capture(BaseModel):
     equirect_size: tuple[int, int] = Field(description="(width, height) of every panorama, width = 2 height")
     panoramas: tuple[Panorama, ...] = Field(description="panoramas in time order")
     ground_truth: GroundTruth | None = Field(default=None, description="present for synthetic captures")
+    frame_timestamps_s: tuple[float, ...] | None = Field(
+        default=None, description="time of every source frame (video or camera frame), strictly increasing; "
+        "None = only the panoramas' own timestamps")
+    body_frame: str | None = Field(
+        default=None, description="name of the rig's body frame the per-panorama R_pano_body refer to (e.g. "
+        "'cam0' for a dual-fisheye bag); None = the panorama frame is the body frame")
 
     @property
     def n_panoramas(self) -> int:
@@ -77,13 +87,25 @@ class Capture(BaseModel):
     def digest(self) -> str:
         """Content key of the capture: sha256 over the manifest and every image's bytes."""
         h = hashlib.sha256()
-        h.update(json.dumps(self.model_dump(exclude={"root"}), sort_keys=True).encode())
+        h.update(json.dumps(self._manifest_for_digest(), sort_keys=True).encode())
         for pano in self.panoramas:
             if self.source != "video":
                 h.update(self.path_of(pano).read_bytes())
         if self.video:
             h.update(Path(self.video).read_bytes())
         return h.hexdigest()
+
+    def _manifest_for_digest(self) -> dict:
+        """The manifest as hashed: optional fields added later are left out while unset, so the keys of
+        captures that do not use them stay what they were."""
+        doc = self.model_dump(exclude={"root"})
+        for key in _LATER_CAPTURE_FIELDS:
+            if doc.get(key) is None:
+                doc.pop(key, None)
+        for pano in doc["panoramas"]:
+            if pano.get("R_pano_body") is None:
+                pano.pop("R_pano_body", None)
+        return doc
 
     def save(self, path: Path) -> None:
         """Write ``capture.json`` (paths stay relative to ``root``)."""
