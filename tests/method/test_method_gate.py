@@ -5,7 +5,8 @@ from rigor.config.stages import CrossSideConfig, VerifyConfig
 from rigor.method.loops.cross_side import cross_side_check
 from rigor.method.loops.gate import gate_loop
 
-NO_CROSS = VerifyConfig(cross_side=CrossSideConfig(enabled=False))
+NO_CROSS = VerifyConfig(cross_side=CrossSideConfig(enabled=False), max_separation_m=None)  # the reference gate
+NEAR_M = 0.4  # a revisit: the two panoramas 0.4 m apart in the joint prediction
 
 
 def test_reference_real_candidate_accepted():
@@ -28,16 +29,16 @@ def test_bounds_are_inclusive_and_non_finite_fails():
 
 def test_cross_side_enabled_fails_closed():
     cfg = VerifyConfig()
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg) == (False, ["cross_side_data"])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, NEAR_M) == (False, ["cross_side_data"])
     rng = np.random.default_rng(1)
     pts = rng.uniform(0, 3, (5000, 3))
     conf = np.ones(5000)
     nan_side = cross_side_check(pts, conf, np.full_like(pts, np.nan), conf, cfg.cross_side)
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, nan_side, cfg) == (False, ["cross_side_data"])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, nan_side, cfg, NEAR_M) == (False, ["cross_side_data"])
     good = cross_side_check(pts, conf, pts + 0.002, conf, cfg.cross_side)
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, good, cfg) == (True, [])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, good, cfg, NEAR_M) == (True, [])
     far = cross_side_check(pts, conf, pts + 8.0, conf, cfg.cross_side)
-    ok, reasons = gate_loop(0.03, 2.0, 1.0, 1.0, 1.0, far, cfg)
+    ok, reasons = gate_loop(0.03, 2.0, 1.0, 1.0, 1.0, far, cfg, NEAR_M)
     assert not ok and reasons[0] == "alignment_error_b" and all(r.startswith("cross_side_") for r in reasons[1:])
     assert len(reasons) > 2
 
@@ -54,7 +55,17 @@ def test_planes_only_sides_fail_on_structure_and_pass_with_every_point():
     conf = np.ones(len(pts))
     cfg = VerifyConfig()
     cross = cross_side_check(pts, conf, pts + 0.002, conf, cfg.cross_side)
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, cross, cfg) == (False, ["cross_side_structure"])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, cross, cfg, NEAR_M) == (False, ["cross_side_structure"])
     ref = VerifyConfig(cross_side=CrossSideConfig(structure_check=False))
     every = cross_side_check(pts, conf, pts + 0.002, conf, ref.cross_side)
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, every, ref) == (True, [])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, every, ref, NEAR_M) == (True, [])
+
+
+def test_separation_bound_rejects_far_apart_panoramas_and_fails_closed():
+    cfg = VerifyConfig(cross_side=CrossSideConfig(enabled=False))
+    assert cfg.max_separation_m == 3.0
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, 3.0) == (True, [])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, 3.01) == (False, ["separation"])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg) == (False, ["separation"])  # not measured: fail closed
+    ok, reasons = gate_loop(0.03, 0.05, 1.5, 1.0, 1.0, None, cfg, 7.0)
+    assert not ok and reasons == ["scale", "separation"]

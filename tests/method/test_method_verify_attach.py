@@ -101,3 +101,19 @@ def test_failed_attachment_round_trips_as_plain_json():
     back = LoopVerification.from_json(json.loads(json.dumps(v.to_json(), allow_nan=False)))
     assert back.err_a_m == math.inf and math.isnan(back.scale) and back.err_b_m == 0.12
     assert back.reasons == v.reasons and back.Z is None
+
+
+def test_pano_separation_is_the_joint_distance_of_the_two_panoramas_in_block_units():
+    from rigor.geometry.sim3 import Sim3
+    from rigor.method.loops.jobs import LoopJob
+    from rigor.method.loops.retrieval import LoopCandidate
+    from rigor.method.loops.verify import pano_separation
+
+    joint = _rig_prediction()  # panorama p's centre is (0.4 p, 0.05 p^2, 1.5)
+    cand = LoopCandidate(1, 6, 4, 24, 0, 0.9, (0.9, 0.9, 0.9, 0.9), "cyclic")
+    job = LoopJob(cand, BLOCK, BLOCK, (0, 16), (16, 32))  # joint views in global order: view k is panorama k // 4
+    d = math.hypot(0.4 * 5, 0.05 * (36 - 1))
+    assert math.isclose(pano_separation(job, joint, None), d, rel_tol=1e-12)
+    assert math.isclose(pano_separation(job, joint, Sim3(2.0, np.eye(3), np.zeros(3))), 2 * d, rel_tol=1e-12)
+    outside = LoopJob(cand, BLOCK, BLOCK, (0, 16), (16, 24))  # panorama 6 not in the job
+    assert math.isnan(pano_separation(outside, joint, None))

@@ -6,8 +6,10 @@ per-side rig acceptance (accepted 3/4-view rig groups / eligible complete panora
 cross-side check in the joint frame (by default with its structure check: the points off each side's
 dominant planes must overlap too, ``verify.cross_side.structure_check``). Every failing check adds a
 reason, in this fixed order: ``alignment_error_a, alignment_error_b, scale, rig_acceptance_a,
-rig_acceptance_b, cross_side_*`` (``cross_side_structure*`` last). Non-finite values fail their check
-(fail closed).
+rig_acceptance_b, separation, cross_side_*`` (``cross_side_structure*`` last). ``separation`` is the
+distance of the candidate's two panoramas in the joint prediction (block a's units): a loop joins a revisit,
+not two places that merely see the same surfaces (``verify.max_separation_m``). Non-finite values fail their
+check (fail closed).
 """
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ def _ge(x: float, bound: float) -> bool:
 
 
 def gate_loop(err_a: float, err_b: float, scale: float, rig_acceptance_a: float, rig_acceptance_b: float,
-              cross: CrossSideResult | None, cfg: VerifyConfig) -> tuple[bool, list[str]]:
+              cross: CrossSideResult | None, cfg: VerifyConfig,
+              separation_m: float = math.nan) -> tuple[bool, list[str]]:
     """Accept or reject one loop candidate. Returns ``(accepted, reasons)``; reasons are empty iff accepted.
 
     With ``cfg.enabled`` false every candidate is accepted (the DA3-Legacy baseline). With the cross-side
@@ -42,6 +45,8 @@ def gate_loop(err_a: float, err_b: float, scale: float, rig_acceptance_a: float,
         ("rig_acceptance_a", _ge(float(rig_acceptance_a), cfg.min_rig_acceptance)),
         ("rig_acceptance_b", _ge(float(rig_acceptance_b), cfg.min_rig_acceptance)),
     ]
+    if cfg.max_separation_m is not None:
+        checks.append(("separation", _le(float(separation_m), cfg.max_separation_m)))
     reasons = [name for name, ok in checks if not ok]
     if cfg.cross_side.enabled:
         reasons += passes(cross if cross is not None else CrossSideResult.not_run(), cfg.cross_side)

@@ -33,7 +33,7 @@ from rigor.method.sim3_fit import AlignmentError, irls_sim3
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here, and the unit hands verify_loop a config with only these.
-VERSION = "3"
+VERSION = "4"
 CONFIG_SECTIONS = ("verify", "align", "repair")
 
 
@@ -53,6 +53,18 @@ class LoopVerification(JsonRecord):
     rig_acceptance_a: float
     rig_acceptance_b: float
     cross_side: dict = field(default_factory=dict)
+    separation_m: float = field(default=math.nan, metadata=null_as(math.nan))
+
+
+def pano_separation(job: LoopJob, joint: BlockPrediction, S_a_J: Sim3 | None) -> float:
+    """Distance of the candidate's two panoramas (view 0 centres) in the joint frame J, in block a's units
+    when side a's attachment ``S_a_J`` exists (else J's); NaN when a panorama's view 0 is not in the job."""
+    ids = job.view_ids
+    a, b = N_VIEWS * job.candidate.pano_a, N_VIEWS * job.candidate.pano_b
+    if a not in ids or b not in ids:
+        return math.nan
+    d = float(np.linalg.norm(joint.T_block_cam[ids.index(a), :3, 3] - joint.T_block_cam[ids.index(b), :3, 3]))
+    return d * (float(S_a_J.s) if S_a_J is not None else 1.0)
 
 
 def world_points(pred: BlockPrediction, T: np.ndarray) -> np.ndarray:
@@ -158,10 +170,11 @@ def verify_loop(job: LoopJob, joint: BlockPrediction, pred_a: BlockPrediction, p
         pa, ca = preselected_points(raw[0], sides[0].T_block_cam, limit)  # every view, as the reference
         pb, cb = preselected_points(raw[1], sides[1].T_block_cam, limit)
         cross = cross_side_check(pa, ca, pb, cb, cfg.verify.cross_side)  # its preselection is now the identity
-    ok, reasons = gate_loop(err_a, err_b, scale, accs[0], accs[1], cross, cfg.verify)
+    separation = pano_separation(job, joint, fit_a.S if fit_a is not None else None)
+    ok, reasons = gate_loop(err_a, err_b, scale, accs[0], accs[1], cross, cfg.verify, separation)
     if Z is None:
         ok, reasons = False, list(reasons) + ["attachment_failed"]
     if not cfg.verify.enabled:  # legacy baseline: every candidate with a measurement is accepted
         ok = Z is not None
     return LoopVerification(job.block_a.index, job.block_b.index, bool(ok), tuple(reasons), Z, err_a, err_b,
-                            scale, accs[0], accs[1], {} if cross is None else cross.to_json())
+                            scale, accs[0], accs[1], {} if cross is None else cross.to_json(), separation)

@@ -119,6 +119,7 @@ def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop]
                         "err_b_m": finite_or_none(ver.err_b_m), "scale": finite_or_none(ver.scale),
                         "rig_acceptance_a": finite_or_none(ver.rig_acceptance_a),
                         "rig_acceptance_b": finite_or_none(ver.rig_acceptance_b),
+                        "separation_m": finite_or_none(ver.separation_m),
                         **{f"cross_{k}": x for k, x in ver.cross_side.items() if not isinstance(x, (list, dict))},
                         "accepted": ver.accepted, "reasons": ";".join(ver.reasons)})
         else:
