@@ -4,7 +4,9 @@ A panorama's GT position is the GT trajectory at the panorama's timestamp, found
 it (:func:`rigor.eval.association.associate`, here with the roles turned round: the GT is interpolated at
 the panorama times). A candidate is a *true loop* when its panoramas are at most ``TRUE_LOOP_DISTANCE_M``
 apart, the positive bound of the paper's retrieval metric (§4.3, :mod:`rigor.eval.retrieval_ap`).
-Positions and distances are in the GT frame, metres. Nothing here reads a run's estimate.
+Positions and distances are in the GT frame, metres. :func:`relative_pose_errors` is the one place that reads
+a run's estimate: how far the final trajectory's relative pose of a loop's two panoramas is from the GT's (a
+loop that was wrongly placed and kept shows there, whatever its GT distance).
 """
 from __future__ import annotations
 
@@ -16,6 +18,8 @@ import numpy as np
 
 from rigor.eval.association import associate
 from rigor.eval.config import AssociationConfig, EvalError
+from rigor.geometry.interpolate import interpolate_poses
+from rigor.geometry.so3 import rotation_angle_deg
 
 TRUE_LOOP_DISTANCE_M = 1.5
 _TRUE = {"true", "1", "yes"}
@@ -62,6 +66,25 @@ def loop_truth(pairs: Iterable[tuple[int, int]], pano_times_s: np.ndarray, gt_ti
                             "the candidates and the capture do not belong together")
         d = float(np.linalg.norm(pos[a] - pos[b]))
         out.append(LoopTruth(a, b, d, bool(d <= true_distance_m) if math.isfinite(d) else None))
+    return out
+
+
+def relative_pose_errors(pairs: Iterable[tuple[int, int]], est_poses: np.ndarray, pano_times_s: np.ndarray,
+                         gt_times_s: np.ndarray, gt_poses: np.ndarray) -> list[tuple[float, float]]:
+    """Per pair ``(a, b)``: the error of the estimate's relative pose ``T_a^-1 T_b`` (``est_poses`` (P, 4, 4),
+    one per panorama, the estimate's units) against the GT's at the panorama times: ``(translation error,
+    rotation error in degrees)``; NaN where the GT does not cover a panorama. Frame-free (relative poses),
+    but not scale-free: with a non-metric predictor the translation error carries the estimate's scale."""
+    gt, ok = interpolate_poses(gt_times_s, gt_poses, pano_times_s)
+    out = []
+    for a, b in pairs:
+        if not (ok[a] and ok[b]):
+            out.append((math.nan, math.nan))
+            continue
+        rel_e = np.linalg.inv(est_poses[a]) @ est_poses[b]
+        rel_g = np.linalg.inv(gt[a]) @ gt[b]
+        out.append((float(np.linalg.norm(rel_e[:3, 3] - rel_g[:3, 3])),
+                    float(rotation_angle_deg(rel_e[:3, :3], rel_g[:3, :3]))))
     return out
 
 

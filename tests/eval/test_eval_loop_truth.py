@@ -9,6 +9,7 @@ from rigor.cli.ablate import loop_truth_counts
 from rigor.eval.config import EvalError
 from rigor.eval.loop_truth import TRUE_LOOP_DISTANCE_M, accepted_truth_counts, gt_positions_at, loop_truth
 from rigor.geometry.sim3 import Sim3
+from rigor.geometry.so3 import rot_z
 from rigor.io.capture import Capture, GroundTruth, Panorama
 from rigor.io.tum import Trajectory, write_tum
 from rigor.method.loops.retrieval import LoopCandidate
@@ -69,11 +70,26 @@ def _capture(tmp_path, with_gt: bool) -> Capture:
     return Capture(root=str(tmp_path), equirect_size=(8, 4), panoramas=panos, ground_truth=gt)
 
 
+def _estimate(shift_m: float) -> np.ndarray:
+    """Panorama poses of an estimate: the GT at the panorama times in another world frame (rotated 30° about
+    z, moved), with panorama 20 displaced by ``shift_m`` along its own x (a loop that pulled it wrong)."""
+    T = np.tile(np.eye(4), (len(PANO_T), 1, 1))
+    T[:, :3, 3] = gt_positions_at(PANO_T, GT_T, GT_P)
+    T[20, :3, 3] += [shift_m, 0.0, 0.0]
+    W = np.eye(4)
+    W[:3, :3], W[:3, 3] = rot_z(np.radians(30.0)), [5.0, -2.0, 1.0]
+    return W @ T
+
+
 def test_the_export_joins_the_capture_ground_truth(tmp_path):
-    truth = candidate_truth(_capture(tmp_path, True), [(0, 4), (3, 20)])
+    truth = candidate_truth(_capture(tmp_path, True), [(0, 4), (3, 20)], _estimate(0.7))
     assert truth[(0, 4)]["true_loop"] is True and truth[(3, 20)]["true_loop"] is False
     assert truth[(3, 20)]["gt_distance_m"] == pytest.approx(5.1, abs=1e-5)  # TUM text keeps ~1e-6 m
-    assert candidate_truth(_capture(tmp_path, False), [(0, 4)]) is None
+    # the relative pose error is frame-free: 0 for the untouched pair, the displacement for the other
+    assert truth[(0, 4)]["gt_relative_error_m"] == pytest.approx(0.0, abs=1e-5)
+    assert truth[(3, 20)]["gt_relative_error_m"] == pytest.approx(0.7, abs=1e-5)
+    assert truth[(3, 20)]["gt_relative_error_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert candidate_truth(_capture(tmp_path, False), [(0, 4)], _estimate(0.0)) is None
 
 
 def _candidate(a, b):
@@ -93,7 +109,7 @@ def test_export_puts_the_truth_last_and_leaves_it_empty_without_ground_truth(tmp
     with open(tmp_path / "loops.csv", newline="") as f:
         got = list(csv.DictReader(f))
     cols = list(got[0])
-    assert cols[-2:] == list(TRUTH_COLUMNS) and cols.index("accepted") < cols.index("gt_distance_m")
+    assert cols[-len(TRUTH_COLUMNS):] == list(TRUTH_COLUMNS) and cols[-1] == "true_loop" and cols.index("accepted") < cols.index("gt_distance_m")
     assert "cross_status" in cols and cols[:3] == ["pano_a", "pano_b", "view_a"]
     assert [r["true_loop"] for r in got] == ["False", "True"]
     assert float(got[1]["gt_distance_m"]) == pytest.approx(1.2)

@@ -30,7 +30,7 @@ def test_graph_columns_come_last_and_hold_the_decision(tmp_path):
     rows = loop_rows(cands, vers, graph)
     cols = list(rows[0])
     assert all(list(r) == cols for r in rows)
-    assert tuple(cols[-len(GRAPH_COLUMNS) - 2:]) == GRAPH_COLUMNS + TRUTH_COLUMNS
+    assert tuple(cols[-len(GRAPH_COLUMNS) - len(TRUTH_COLUMNS):]) == GRAPH_COLUMNS + TRUTH_COLUMNS
     assert cols[:8] == ["pano_a", "pano_b", "view_a", "view_b", "shift", "score", "view_scores", "verified"]
     assert cols.index("block_a") < cols.index("accepted") < cols.index("graph_consistent")
     assert rows[0]["graph_kept"] is None and rows[2]["graph_kept"] is None  # not verified / not accepted

@@ -14,7 +14,7 @@ import numpy as np
 
 from rigor.core.numerics import finite_or_none
 from rigor.core.records import to_json
-from rigor.eval.loop_truth import loop_truth
+from rigor.eval.loop_truth import loop_truth, relative_pose_errors
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3
 from rigor.geometry.views import N_VIEWS, view_rotations
@@ -25,7 +25,7 @@ from rigor.method.graph import LoopDecision
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.payloads import VerifiedLoop
 
-TRUTH_COLUMNS = ("gt_distance_m", "true_loop")  # loops.csv's last columns (empty without ground truth)
+TRUTH_COLUMNS = ("gt_distance_m", "gt_relative_error_m", "gt_relative_error_deg", "true_loop")  # loops.csv's last columns (empty without ground truth)
 
 
 def view_poses(blocks: list[Block], T_repaired: dict[int, np.ndarray], G: list[Sim3], n_views: int) -> np.ndarray:
@@ -85,14 +85,19 @@ GRAPH_COLUMNS = ("graph_consistent", "graph_kept", "graph_chain_chi2", "graph_re
                  "graph_residual_after", "graph_reason")
 
 
-def candidate_truth(capture: Capture, pairs: list[tuple[int, int]]) -> dict[tuple[int, int], dict] | None:
-    """GT distance and ``true_loop`` of each candidate pair (``rigor.eval.loop_truth``), None without GT."""
+def candidate_truth(capture: Capture, pairs: list[tuple[int, int]],
+                    T_pano: np.ndarray) -> dict[tuple[int, int], dict] | None:
+    """GT distance, the final relative pose's error against the GT (``T_pano`` (P, 4, 4) the run's panorama
+    poses) and ``true_loop`` of each candidate pair (``rigor.eval.loop_truth``), None without GT."""
     gt = capture.ground_truth
     if gt is None:
         return None
     traj = read_tum(capture.gt_path(gt.trajectory))
     truth = loop_truth(pairs, capture.timestamps(), traj.timestamps_s, traj.positions)
-    return {(t.pano_a, t.pano_b): t.to_json() for t in truth}
+    rel = relative_pose_errors(pairs, T_pano, capture.timestamps(), traj.timestamps_s, traj.poses)
+    return {(t.pano_a, t.pano_b): {**t.to_json(), "gt_relative_error_m": finite_or_none(m),
+                                   "gt_relative_error_deg": finite_or_none(d)}
+            for t, (m, d) in zip(truth, rel)}
 
 
 def loop_rows(candidates: list[LoopCandidate], verifications: list[VerifiedLoop],

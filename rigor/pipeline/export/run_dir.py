@@ -79,7 +79,7 @@ def export_outputs(ctx: RunContext, res: RunResults) -> ReportInputs:
         pre = view_poses(res.blocks, T_rep, list(res.graph.G_pre_loop), n_views)
         write_pose_files(out, ctx.capture, pre, res.K_views, suffix="_pre_loop")
         np.savetxt(out / "camera_poses_pre_loop.txt", pre.reshape(-1, 16), fmt="%.9g")
-    truth = candidate_truth(ctx.capture, [(c.pano_a, c.pano_b) for c in res.candidates])
+    truth = candidate_truth(ctx.capture, [(c.pano_a, c.pano_b) for c in res.candidates], panorama_poses(T_views))
     rows = loop_rows(res.candidates, res.verifications, list(res.graph.result.loops), truth)
     write_csv(out / "loops.csv", rows)
     write_csv(out / "rig_repair.csv", [to_json(r) for r in res.repair.rows])
