@@ -5,6 +5,7 @@ Usage::
     python bench/stress.py --hilti DIR --out STRESS [--walks NAME ...] [--tour PLAN:LENGTH:REVISITS:SEED ...]
         [--presets sequential paper] [--reference-preset paper-reference-graph] [--size 768x384]
         [--flow] [--plan-only]
+    python bench/stress.py --hilti DIR --out TABLE_DIR --merge STRESS1 STRESS2 ...
 
 ``DIR`` holds the Hilti ``floorplans/`` and ``groundtruth/``. The default walks (``--walks`` picks some by
 name, ``--tour`` replaces them with tours of your own) are eight tours of 150-400 m with 2-4 revisits on
@@ -16,7 +17,10 @@ rerun only recomputes what changed. A preset that does not exist (the reference 
 added) is skipped with a message. Writes ``STRESS/stress.md`` and ``stress.json``: walk, length, panoramas,
 ATE per preset, accepted loops per preset and, from the run's loops.csv (``gt_distance_m``, ``true_loop``,
 ``graph_kept``), the true/false accepted loops, the false ones still in the final graph and the largest GT
-distance of a kept loop; plus synth and run wall times per walk. ``--plan-only`` plans every walk (no rendering) and prints lengths and panorama counts.
+distance of a kept loop; plus synth and run wall times per walk. ``--plan-only`` plans every walk (no rendering) and prints lengths and panorama counts. ``--merge`` runs
+nothing: it joins several suite folders' tables into one (the loop truth re-read from each run's loops.csv)
+and adds, per preset, the ATE ratio to sequential (median, worst), the walks more than 5 % worse and the
+false loops kept.
 
 Panorama size: 768x384 by default. Measured on one tour (``--tour floor_1:90:1:0``: 90 m, 1 revisit, 252
 panoramas; 2 shared cores, load 4-6; wall / process CPU seconds per panorama), presets sequential + paper:
@@ -127,7 +131,9 @@ def loop_truth(run_dir: Path) -> dict | None:
     """Accepted loops of a run by ground truth, from its loops.csv (None without the file or without GT):
     ``true`` / ``false`` (its ``true_loop``: GT distance <= 1.5 m, counted by ``rigor ablate``'s own
     :func:`accepted_truth_counts`), ``false_kept`` the false ones still in the final pose graph
-    (``graph_kept``) and ``max_kept_m`` the largest GT distance of a kept loop."""
+    (``graph_kept``), ``max_kept_m`` the largest GT distance of a kept loop and ``max_kept_rel_err_m`` the
+    largest error of a kept loop's final relative pose against the GT (``gt_relative_error_m``; None when the
+    run's loops.csv predates that column)."""
     path = run_dir / "reconstruction" / "loops.csv"
     if not path.is_file():
         return None
@@ -137,9 +143,11 @@ def loop_truth(run_dir: Path) -> dict | None:
     if counts["n_loops_accepted_true"] is None:
         return None
     kept = [r for r in rows if r["accepted"] in TRUE and r["true_loop"] and r["graph_kept"] in TRUE]
+    rel = [float(r["gt_relative_error_m"]) for r in kept if r.get("gt_relative_error_m")]
     return {"true": counts["n_loops_accepted_true"], "false": counts["n_loops_accepted_false"],
             "false_kept": sum(1 for r in kept if r["true_loop"] not in TRUE),
-            "max_kept_m": max((float(r["gt_distance_m"]) for r in kept), default=None)}
+            "max_kept_m": max((float(r["gt_distance_m"]) for r in kept), default=None),
+            "max_kept_rel_err_m": max(rel, default=None)}
 
 
 def walk_length_m(capture: Path) -> tuple[float, int]:
@@ -165,14 +173,16 @@ def stress_row(spec: WalkSpec, capture: Path, out: Path, presets: list[str], tim
 
 def markdown(rows: list[dict], presets: list[str]) -> str:
     head = ["walk", "length m", "panoramas"] + [f"ATE {p} [m]" for p in presets] + \
-           [f"loops {p}: true/false, false kept, max kept m" for p in presets] + ["synth s", "run s"]
+           [f"loops {p}: true/false, false kept, max kept m, max kept rel. err. m" for p in presets] + \
+           ["synth s", "run s"]
 
     def loops(r, p):
         n, tf = r[f"loops:{p}"], r[f"true_false:{p}"]
-        if n is None or not tf:
+        if n is None or not tf or n == 0:
             return "-" if n is None else str(n)
         far = "-" if tf["max_kept_m"] is None else f"{tf['max_kept_m']:.1f}"
-        return f"{n}: {tf['true']}/{tf['false']}, {tf['false_kept']}, {far}"
+        rel = "-" if tf.get("max_kept_rel_err_m") is None else f"{tf['max_kept_rel_err_m']:.2f}"
+        return f"{n}: {tf['true']}/{tf['false']}, {tf['false_kept']}, {far}, {rel}"
 
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -221,6 +231,36 @@ def choose_presets(args) -> list[str]:
     return kept
 
 
+def merge_suites(suites: list[Path], presets: list[str]) -> tuple[list[dict], str]:
+    """One table from several suite folders: each row of their stress.json, its loop truth recomputed from
+    the run's loops.csv (so newer truth columns count), then ``summary_lines``."""
+    rows = []
+    for suite in suites:
+        for r in json.loads((suite / "stress.json").read_text())["rows"]:
+            run_dir = next((suite / "runs").glob(f"{r['walk']}@*"), None)
+            for p in presets:
+                if run_dir is not None and f"ate_m:{p}" in r:
+                    r[f"true_false:{p}"] = loop_truth(run_dir / p)
+            rows.append(r)
+    return rows, markdown(rows, presets) + "\n\n" + "\n".join(summary_lines(rows, presets))
+
+
+def summary_lines(rows: list[dict], presets: list[str], base: str = "sequential") -> list[str]:
+    """Per preset: ATE ratio to ``base`` (median, worst), walks more than 5 % worse, false loops kept."""
+    out = []
+    for p in [p for p in presets if p != base]:
+        ratios = [r[f"ate_m:{p}"] / r[f"ate_m:{base}"] for r in rows
+                  if r.get(f"ate_m:{p}") is not None and r.get(f"ate_m:{base}")]
+        kept = [r[f"true_false:{p}"] for r in rows if r.get(f"true_false:{p}")]
+        rel = [k["max_kept_rel_err_m"] for k in kept if k.get("max_kept_rel_err_m") is not None]
+        if ratios:
+            out.append(f"- {p} / {base} ATE over {len(ratios)} walks: median {np.median(ratios):.2f}x, worst "
+                       f"{max(ratios):.2f}x, {sum(x > 1.05 for x in ratios)} walks more than 5 % worse; false loops "
+                       f"kept in the final graph: {sum(k['false_kept'] for k in kept)}"
+                       + (f"; largest final relative-pose error of a kept loop {max(rel):.2f} m" if rel else ""))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hilti", type=Path, required=True, help="folder with floorplans/ and groundtruth/")
@@ -233,7 +273,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", default="768x384", help="panorama size WxH of the captures")
     ap.add_argument("--flow", action="store_true", help="run through the Prefect flow (default: direct)")
     ap.add_argument("--plan-only", action="store_true", help="only plan the walks and print their sizes")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None,
+                    help="instead of running: one table from these suite folders' stress.json and run dirs")
     args = ap.parse_args(argv)
+    if args.merge:
+        rows, text = merge_suites(args.merge, choose_presets(args))
+        (args.out / "stress.md").write_text(text + "\n")
+        (args.out / "stress.json").write_text(json.dumps({"rows": rows}, indent=1))
+        print(text)
+        return 0
     walks = [parse_tour(t) for t in args.tour] or [w for w in default_walks()
                                                    if args.walks is None or w.name in args.walks]
     if args.plan_only:
