@@ -76,3 +76,28 @@ def trajectory_metrics(assoc: Association, config: TrajectoryConfig | None = Non
         ate_rmse_m=_rmse(aligned - assoc.gt), ate_sim3_rmse_m=_rmse(S_sim3.apply(assoc.est) - assoc.gt),
         scale=float(S_sim3.s), rpe10_rmse_m=rpe, n_rpe_pairs=n_pairs, coverage=assoc.coverage,
         n_matched=assoc.n_matched, n_eligible=assoc.n_eligible, S_gt_est_se3=S_se3, S_gt_est_sim3=S_sim3)
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """Errors along the walk, in the GT frame after the rigid fit ``S_gt_est`` (the ATE's).
+
+    ``times_s`` (M,) GT times of the matched samples; ``est_aligned`` / ``gt`` (M, 3) metres; ``ate_m`` (M,)
+    ``||S est - gt||``; ``rpe_times_s`` (R,) start time of each RPE pair and ``rpe_m`` (R,) its error."""
+
+    times_s: np.ndarray
+    est_aligned: np.ndarray
+    gt: np.ndarray
+    ate_m: np.ndarray
+    rpe_times_s: np.ndarray
+    rpe_m: np.ndarray
+
+
+def pose_errors(assoc: Association, S_gt_est: Sim3, config: TrajectoryConfig | None = None) -> PoseErrors:
+    """Per-sample ATE and per-pair RPE (the terms whose RMSEs :func:`trajectory_metrics` reports)."""
+    cfg = config or TrajectoryConfig()
+    aligned = S_gt_est.apply(assoc.est)
+    i, j = rpe_pairs(assoc.times_s, cfg.rpe_horizon_s, cfg.rpe_tolerance_s)
+    rpe = np.linalg.norm((aligned[j] - aligned[i]) - (assoc.gt[j] - assoc.gt[i]), axis=1)
+    return PoseErrors(assoc.times_s.copy(), aligned, assoc.gt.copy(), np.linalg.norm(aligned - assoc.gt, axis=1),
+                      assoc.times_s[i], rpe)

@@ -117,3 +117,14 @@ def _to_rgb8(im: Image.Image) -> np.ndarray:
     if im.mode == "RGB":
         return np.asarray(im, dtype=np.uint8).copy()
     return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()
+
+
+def encode_png(rgb: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W, 3) RGB or (H, W) grey uint8 image (for inline report images)."""
+    img = np.asarray(rgb)
+    if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+        raise ValueError(f"encode_png needs (H, W) or (H, W, 3) uint8, got {img.shape} {img.dtype}")
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1] if img.ndim == 3 else img))
+    if not ok:
+        raise ValueError("cannot encode the image as PNG")
+    return buf.tobytes()

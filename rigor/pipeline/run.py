@@ -66,7 +66,8 @@ def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
         verify_refs = mapper("verify", partial(verify, ctx), [(j, r, pred_refs) for j, r in zip(jobs, joint_refs)])
     graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs)])[0]
     fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
-    results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
+    results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs,
+                              render_refs)
     report = export_outputs(ctx, results)
     metrics = mapper("evaluate", partial(evaluate_against_capture, ctx), [()])[0]
     if metrics is not None:

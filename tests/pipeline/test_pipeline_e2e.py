@@ -33,7 +33,7 @@ def test_run_writes_the_output_contract(small_capture, tmp_path):
     run = json.loads((out / "run.json").read_text())
     assert run["status"] == "completed" and run["backends"]["predictor"]["simulated"] is True
     report = (rec / "report.html").read_text()
-    assert "SIMULATED" in report and "ate_rmse_m" in report and "<svg" in report
+    assert "SIMULATED" in report and "ate_rmse_m" in report and "data:image/png;base64," in report
 
 
 @pytest.mark.slow

@@ -1,67 +1,64 @@
-"""report.html: a self-contained human report (trajectory plot, loop graph, repair statistics, timings)."""
+"""report.html: one self-contained page a person reads after a run (docs/outputs.md): the simulated-predictor
+notice on top, the summary and the evaluation, then pictures (inline PNGs, :mod:`report_figures`) beside
+their tables. A pure function of :class:`ReportInputs`, the evaluation's :class:`EvalOverlay`, the stage
+timings and the metrics: no clock, no file read here."""
 from __future__ import annotations
 
+import base64
 import html
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-
-def _svg_polyline(points: np.ndarray, to_px, colour: str, width: float = 1.5) -> str:
-    pts = " ".join(f"{x:.1f},{y:.1f}" for x, y in (to_px(p) for p in points))
-    return f'<polyline points="{pts}" fill="none" stroke="{colour}" stroke-width="{width}"/>'
-
-
-# World = block 0's frame: an OpenCV camera of a gravity-aligned panorama, so y is vertical (down) and the
-# ground plane is (x, z) (docs/conventions.md). A top view plots those two axes.
-TOP_VIEW_AXES = (0, 2)
+from rigor.eval.trajectory import PoseErrors
+from rigor.io.images import encode_png
+from rigor.pipeline.export import report_figures as figs
 
 
-def trajectory_svg(centres: np.ndarray, loops: list[tuple[int, int, bool]], gt: np.ndarray | None = None,
-                   size: int = 640) -> str:
-    """Top view (the ground plane x, z of the world frame) of panorama centres (P, 3); loop candidates as lines
-    (green accepted, red rejected)."""
-    ax = list(TOP_VIEW_AXES)
-    allp = centres[:, ax] if gt is None else np.vstack([centres[:, ax], gt[:, ax]])
-    lo, hi = allp.min(0), allp.max(0)
-    span = float(max(hi - lo)) or 1.0
-    m = 20
+@dataclass(frozen=True)
+class LoopCard:
+    """One loop candidate as the report shows it: the four views (4, h, w, 3) uint8 of each panorama, its
+    retrieval ``score`` and view ``shift``, the decision and its ``reason``."""
 
-    def to_px(p):
-        q = (np.asarray(p)[ax] - lo) / span * (size - 2 * m) + m
-        return q[0], size - q[1]
-
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" style="background:#fff">']
-    if gt is not None:
-        parts.append(_svg_polyline(gt, to_px, "#999", 3))
-    parts.append(_svg_polyline(centres, to_px, "#1f77b4"))
-    for a, b, ok in loops:
-        (x1, y1), (x2, y2) = to_px(centres[a]), to_px(centres[b])
-        parts.append(f'<line x1="{x1:.1f}" y1="{y1:.1f}" x2="{x2:.1f}" y2="{y2:.1f}" '
-                     f'stroke="{"#2ca02c" if ok else "#d62728"}" stroke-width="1" stroke-dasharray="{"" if ok else "4,3"}"/>')
-    x0, y0 = to_px(centres[0])
-    parts.append(f'<circle cx="{x0:.1f}" cy="{y0:.1f}" r="4" fill="#000"/>')
-    legend = ("grey = ground truth (aligned), " if gt is not None else "") + "blue = estimate, green/red = accepted/rejected loops"
-    parts.append(f'<text x="10" y="15" font-size="12">{span:.1f} m across; {legend}</text></svg>')
-    return "".join(parts)
+    pano_a: int
+    pano_b: int
+    score: float
+    shift: int
+    accepted: bool
+    reason: str
+    views_a: np.ndarray
+    views_b: np.ndarray
 
 
-def loop_graph_svg(n_blocks: int, loops: list[tuple[int, int, bool]], size: int = 640) -> str:
-    """Blocks on a circle, sequential edges grey, loop edges green (accepted) / red (rejected)."""
-    c, r = size / 2, size / 2 - 30
-    ang = np.linspace(0, 2 * np.pi, max(n_blocks, 1), endpoint=False)
-    pos = np.stack([c + r * np.cos(ang), c + r * np.sin(ang)], 1)
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}">']
-    for k in range(1, n_blocks):
-        parts.append(f'<line x1="{pos[k-1,0]:.1f}" y1="{pos[k-1,1]:.1f}" x2="{pos[k,0]:.1f}" y2="{pos[k,1]:.1f}" stroke="#bbb"/>')
-    for a, b, ok in loops:
-        parts.append(f'<line x1="{pos[a,0]:.1f}" y1="{pos[a,1]:.1f}" x2="{pos[b,0]:.1f}" y2="{pos[b,1]:.1f}" '
-                     f'stroke="{"#2ca02c" if ok else "#d62728"}" stroke-width="2"/>')
-    for k in range(n_blocks):
-        parts.append(f'<circle cx="{pos[k,0]:.1f}" cy="{pos[k,1]:.1f}" r="5" fill="#1f77b4"/>'
-                     f'<text x="{pos[k,0]+6:.1f}" y="{pos[k,1]-6:.1f}" font-size="9">{k}</text>')
-    return "".join(parts) + "</svg>"
+@dataclass(frozen=True)
+class EvalOverlay:
+    """What the evaluation adds, in the ground truth's z-up frame (metres): the per-pose errors (with the
+    matched GT and aligned estimate), the panorama centres after the ATE's fit, the cloud after the
+    evaluation's registration (None without a GT cloud) and the floor plan ``(plan (H, W) uint8, m/px)``."""
+
+    errors: PoseErrors
+    centres: np.ndarray
+    cloud: np.ndarray | None = None
+    plan: tuple[np.ndarray, float] | None = None
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    """What report.html shows of one run besides timings and metrics: ``summary`` (summary.json), the
+    panorama ``centres`` (P, 3) in the run's y-down world, loop candidates ``(pano_a, pano_b, accepted)``,
+    a subsample of the fused ``cloud`` (N, 3), the repair counts, the loop candidates' table rows (from
+    loops.csv) and the loop cards (accepted ones and the three best rejected)."""
+
+    title: str
+    notices: list[str]
+    summary: dict
+    centres: np.ndarray
+    loops: list[tuple[int, int, bool]]
+    cloud: np.ndarray
+    repair_stats: list[dict]
+    loop_rows: list[dict]
+    loop_cards: list[LoopCard] = field(default_factory=list)
 
 
 def table(rows: list[dict]) -> str:
@@ -78,37 +75,68 @@ def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-@dataclass(frozen=True)
-class ReportInputs:
-    """What report.html shows of one run besides timings and metrics: ``summary`` (summary.json), the two
-    SVG figures, the repair counts and the loop candidates' table rows (from loops.csv)."""
-
-    title: str
-    notices: list[str]
-    summary: dict
-    trajectory: str
-    graph: str
-    repair_stats: list[dict]
-    loop_rows: list[dict]
+def img(png: bytes, alt: str, cls: str = "fig") -> str:
+    """An inline PNG ``<img>`` (data URI)."""
+    return f"<img class='{cls}' alt='{html.escape(alt)}' src='data:image/png;base64,{base64.b64encode(png).decode()}'>"
 
 
-def write_report(path: Path, report: ReportInputs, *, timings: list[dict], metrics: dict | None) -> None:
-    """Write ``path`` atomically: ``report``, the stage ``timings`` (RunLog.stage_timings) and the evaluation's
-    flat ``metrics`` (nested dicts are left out) when there is one."""
-    title, summary = report.title, report.summary
-    style = ("body{font-family:sans-serif;margin:2em;max-width:1100px}table{border-collapse:collapse;font-size:12px}"
-             "td,th{border:1px solid #ccc;padding:2px 6px}.notice{background:#fff3cd;padding:.6em;border:1px solid #e0c97f}")
-    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-             f"<style>{style}</style></head><body><h1>{html.escape(title)}</h1>"]
+def loop_card_html(c: LoopCard) -> str:
+    """Both panoramas' four views side by side, with score, shift and the decision's reason."""
+    verdict = "accepted" if c.accepted else "rejected"
+    strip = lambda v: img(encode_png(np.concatenate(list(v), axis=1)), f"panorama views", "views")  # noqa: E731
+    return (f"<div class='card {verdict}'><b>panorama {c.pano_a} ↔ {c.pano_b}: {verdict}</b> — score "
+            f"{c.score:.3f}, shift {c.shift} view(s); {html.escape(c.reason or '-')}<br>"
+            f"<span class='lbl'>{c.pano_a}</span>{strip(c.views_a)}<br>"
+            f"<span class='lbl'>{c.pano_b}</span>{strip(c.views_b)}</div>")
+
+
+def figures_html(report: ReportInputs, overlay: EvalOverlay | None) -> list[str]:
+    """The top view, the cloud views and (evaluated) the errors along the walk."""
+    if overlay is None:
+        top = figs.top_view(report.centres, "y-down", report.loops)
+        cloud = figs.cloud_views(report.cloud, "y-down") if len(report.cloud) else None
+    else:
+        e = overlay.errors
+        top = figs.top_view(overlay.centres, "z-up", report.loops, gt=e.gt, est_samples=e.est_aligned,
+                            err_m=e.ate_m, plan=overlay.plan)
+        pts = overlay.cloud if overlay.cloud is not None else None
+        cloud = figs.cloud_views(pts, "z-up", overlay.plan) if pts is not None and len(pts) else None
+    parts = ["<h2>Trajectory (top view)</h2>" + img(top, "trajectory top view", "fig topview")]
+    if cloud is not None:
+        parts.append("<h2>Point cloud</h2>" + img(cloud, "cloud plan and side view"))
+    if overlay is not None:
+        parts.append("<h2>Error along the walk</h2>" + img(figs.errors_along_walk(
+            overlay.errors.times_s, overlay.errors.ate_m, overlay.errors.rpe_times_s, overlay.errors.rpe_m),
+            "errors along the walk"))
+    return parts
+
+
+STYLE = ("body{font-family:sans-serif;margin:2em;max-width:1100px}table{border-collapse:collapse;font-size:12px}"
+         "td,th{border:1px solid #ccc;padding:2px 6px}.notice{background:#fff3cd;padding:.6em;border:1px solid "
+         "#e0c97f;font-weight:bold}img.fig{max-width:100%}img.views{height:72px;vertical-align:middle}"
+         ".card{margin:.6em 0;padding:.4em;border-left:4px solid #d62728}.card.accepted{border-color:#2ca02c}"
+         ".lbl{display:inline-block;width:3em;font-size:11px}")
+
+
+def write_report(path: Path, report: ReportInputs, *, timings: list[dict], metrics: dict | None,
+                 overlay: EvalOverlay | None = None) -> None:
+    """Write ``path`` atomically: ``report``, the stage ``timings`` (RunLog.stage_timings), the evaluation's
+    flat ``metrics`` (nested dicts left out) and its ``overlay`` when there is one."""
+    title = html.escape(report.title)
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>{title}</title>"
+             f"<style>{STYLE}</style></head><body>"]
     parts += [f"<p class='notice'>{html.escape(n)}</p>" for n in report.notices]
-    parts.append("<h2>Summary</h2>" + table([summary]))
+    parts.append(f"<h1>{title}</h1><h2>Summary</h2>" + table([report.summary]))
     if metrics:
         parts.append("<h2>Evaluation</h2>" + table([{k: v for k, v in metrics.items() if not isinstance(v, dict)}]))
-    parts.append("<h2>Trajectory (top view)</h2>" + report.trajectory)
-    parts.append("<h2>Loop graph (blocks)</h2>" + report.graph)
-    parts.append("<h2>Rig repair</h2>" + table(report.repair_stats))
+    parts += figures_html(report, overlay)
+    parts.append("<h2>Rig repair and loops</h2>" + img(figs.statistics(report.summary, report.loop_rows),
+                                                      "repair and loop statistics") + table(report.repair_stats))
     parts.append("<h2>Loop candidates</h2>" + table(report.loop_rows))
-    parts.append("<h2>Timings</h2>" + table(timings))
+    if report.loop_cards:
+        parts.append("<h2>Loop candidates seen</h2>" + "".join(loop_card_html(c) for c in report.loop_cards))
+    if timings:
+        parts.append("<h2>Timings</h2>" + img(figs.timings(timings), "stage timings") + table(timings))
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text("".join(parts) + "</body></html>")
     tmp.replace(path)

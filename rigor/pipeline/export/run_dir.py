@@ -17,9 +17,10 @@ from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.export.outputs import (TRUTH_COLUMNS, candidate_truth, loop_rows, panorama_poses, view_poses,
+from rigor.pipeline.export.outputs import (candidate_truth, loop_rows, panorama_poses, view_poses,
                                           write_csv, write_pose_files)
-from rigor.pipeline.export.report import ReportInputs, loop_graph_svg, trajectory_svg, write_report
+from rigor.pipeline.export.report import ReportInputs, write_report
+from rigor.pipeline.export.report_data import eval_overlay, report_inputs
 from rigor.pipeline.payloads import AlignEdge, BlockRepairs, FusedCloud, PoseGraph, VerifiedLoop
 from rigor.pipeline.units_back import read_alignment, read_cloud, read_graph, read_repair
 from rigor.pipeline.units_front import load_prediction
@@ -41,6 +42,7 @@ class RunResults:
     cloud: FusedCloud
     candidates: list[LoopCandidate]
     verifications: list[VerifiedLoop]
+    render_refs: list[ArtifactRef]
 
 
 def simulated_notice(identity: dict) -> str | None:
@@ -53,15 +55,17 @@ def simulated_notice(identity: dict) -> str | None:
 
 def collect_results(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], align_ref: ArtifactRef,
                     repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef,
-                    cands: list[LoopCandidate], verify_refs: list[ArtifactRef]) -> RunResults:
-    """Read every unit's typed result from the store (``cands``: the retrieved candidates, best first)."""
+                    cands: list[LoopCandidate], verify_refs: list[ArtifactRef],
+                    render_refs: list[ArtifactRef]) -> RunResults:
+    """Read every unit's typed result from the store (``cands``: the retrieved candidates, best first;
+    ``render_refs``: the render chunks, read for the report's loop views)."""
     K_views = np.empty((N_VIEWS * ctx.capture.n_panoramas, 3, 3))
     for b, ref in zip(blocks, pred_refs):
         K = load_prediction(ctx, ref).K
         K_views[b.own_start:b.own_stop] = K[b.own_start - b.start:b.own_stop - b.start]
     return RunResults(blocks, K_views, read_alignment(ctx, align_ref), read_repair(ctx, repair_ref),
                       read_graph(ctx, graph_ref), read_cloud(ctx, fuse_ref), list(cands),
-                      [read_verification(ctx, r) for r in verify_refs])
+                      [read_verification(ctx, r) for r in verify_refs], list(render_refs))
 
 
 def export_outputs(ctx: RunContext, res: RunResults) -> ReportInputs:
@@ -89,7 +93,9 @@ def export_outputs(ctx: RunContext, res: RunResults) -> ReportInputs:
         log.warning("sequential edge %d-%d had no usable overlap: bridged (%s)", e.k - 1, e.k, e.diagnostics.reason)
     summary = run_summary(ctx, res, n_accepted, len(bridged))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    report = report_inputs(ctx, res, summary, rows, T_views)
+    notices = [n for n in [simulated_notice(ctx.predictor.identity)] if n]
+    report = report_inputs(ctx, summary, rows, panorama_poses(T_views)[:, :3, 3], res.cloud.points,
+                           res.render_refs, notices)
     write_report(out / "report.html", report, timings=ctx.runlog.stage_timings(), metrics=None)
     _publish(out, ctx.out_dir / "reconstruction")
     return report
@@ -107,23 +113,6 @@ def run_summary(ctx: RunContext, res: RunResults, n_accepted: int, n_bridged: in
             "preset": ctx.cfg.preset, "predictor": ctx.predictor.identity.get("kind", "?")}
 
 
-def report_inputs(ctx: RunContext, res: RunResults, summary: dict, rows: list[dict],
-                  T_views: np.ndarray) -> ReportInputs:
-    """What report.html shows besides timings and metrics. ``T_views`` (4P, 4, 4) world view poses."""
-    centres = panorama_poses(T_views)[:, :3, 3]
-    loops = [(v.candidate.pano_a, v.candidate.pano_b, v.verification.accepted) for v in res.verifications]
-    block_loops = [(v.verification.block_a, v.verification.block_b, v.verification.accepted)
-                   for v in res.verifications]
-    return ReportInputs(
-        title=f"rigor reconstruction — {ctx.capture.root}",
-        notices=[n for n in [simulated_notice(ctx.predictor.identity)] if n], summary=summary,
-        trajectory=trajectory_svg(centres, loops), graph=loop_graph_svg(len(res.blocks), block_loops),
-        repair_stats=[{k: summary[k] for k in ("rig_eligible", "rig_accepted", "repairs_applied")}],
-        loop_rows=[{k: r.get(k) for k in ("pano_a", "pano_b", "shift", "score", "accepted", "reasons",
-                                          "graph_kept", "graph_reason") + TRUTH_COLUMNS}
-                   for r in rows])
-
-
 def _publish(partial: Path, final: Path) -> None:
     """Replace ``final`` by the complete ``partial`` directory (the old one is moved aside, then removed)."""
     old = final.with_name(final.name + ".old")
@@ -136,5 +125,6 @@ def _publish(partial: Path, final: Path) -> None:
 
 def write_run_report(ctx: RunContext, path: Path, report: ReportInputs, metrics: dict | None) -> None:
     """(Re)write report.html from ``report`` (what :func:`export_outputs` returned), the stage timings so
-    far and the evaluation's metrics JSON when there is one."""
-    write_report(path, report, timings=ctx.runlog.stage_timings(), metrics=metrics)
+    far and the evaluation's metrics JSON with its overlay (ground truth, errors) when there is one."""
+    overlay = eval_overlay(ctx, report, metrics) if metrics else None
+    write_report(path, report, timings=ctx.runlog.stage_timings(), metrics=metrics, overlay=overlay)
