@@ -38,6 +38,8 @@ def prefect_mapper(ctx):
     def run(stage: str, fn, arg_list: list[tuple]) -> list:
         t = task(fn, name=stage, cache_policy=NO_CACHE, persist_result=False, retries=2,
                  retry_delay_seconds=1, retry_condition_fn=_retry_unless_user_error)
+        if ctx.progress:
+            ctx.progress(stage, 0, len(arg_list))
         futures = [t.submit(*args) for args in arg_list]
         out = []
         for i, f in enumerate(futures):

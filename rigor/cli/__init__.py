@@ -33,11 +33,23 @@ def quiet_run_records(record: logging.LogRecord) -> bool:
     return record.levelno >= logging.WARNING or not record.name.startswith(RUN_LOGGERS)
 
 
+def log_handler() -> logging.Handler:
+    """stderr log lines; on a terminal through the progress console, so they scroll above the bars."""
+    if sys.stderr.isatty():
+        from rich.logging import RichHandler
+
+        from rigor.cli.progress import console
+
+        return RichHandler(console=console(), show_path=False, log_time_format="%H:%M:%S")
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    return handler
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, handlers=[log_handler()])
     for noisy in ("httpx", "httpcore"):
         logging.getLogger(noisy).setLevel(logging.WARNING)
     if not args.verbose:

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from rigor.cli.options import add_config_args, config_from_args
+from rigor.cli.progress import progress
 from rigor.cli.run import reconstruct
 from rigor.cli.tables import METRIC_COLUMNS, format_table
 from rigor.config import PRESETS, nested_to_dotted
@@ -56,7 +57,8 @@ def run(args) -> int:
     for preset in args.presets:
         args.preset = preset
         cfg = config_from_args(args, synthetic)
-        res = reconstruct(args.capture, str(out / preset), cfg, store, args.force, args.no_flow)
+        with progress(label=f"[{len(rows) + 1}/{len(args.presets)}] {preset}: "):
+            res = reconstruct(args.capture, str(out / preset), cfg, store, args.force, args.no_flow)
         s = res["summary"]
         rows.append({"preset": preset, **(res.get("metrics") or {}), "n_loops_accepted": s["loops_accepted"],
                      "n_repairs_applied": s["repairs_applied"], **loop_truth_counts(out / preset)})

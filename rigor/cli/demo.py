@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from rigor.cli.options import add_config_args, config_from_args
+from rigor.cli.progress import progress
 from rigor.cli.run import reconstruct
 from rigor.cli.tables import format_table
 from rigor.errors import RigorError
@@ -35,7 +36,7 @@ def synth_params(args) -> dict:
             "floorplan_resolution_m": args.floorplan_resolution_m, "people": args.people}
 
 
-def ensure_capture(out: Path, params: dict) -> Path:
+def ensure_capture(out: Path, params: dict, show=None) -> Path:
     """Synthesize the capture once; reuse it when the same parameters made it."""
     from rigor.synthetic.capture_writer import synthesize_capture
 
@@ -48,7 +49,7 @@ def ensure_capture(out: Path, params: dict) -> Path:
         import shutil
 
         shutil.rmtree(cap)
-    synthesize_capture(cap, **params)
+    synthesize_capture(cap, **params, progress=show)
     stamp.write_text(key)
     return cap
 
@@ -59,12 +60,14 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"[1/3] synthesizing a {args.world} capture ({args.panoramas} panoramas) ...", file=sys.stderr)
-    cap = ensure_capture(out, synth_params(args))
+    with progress() as show:
+        cap = ensure_capture(out, synth_params(args), show)
     args.set = list(args.set) + [f"predictor.simulated.noise={args.predictor_noise}",
                                  f"predictor.simulated.seed={args.seed}"]
     cfg = config_from_args(args, synthetic=True)
     print(f"[2/3] reconstructing (preset {cfg.preset}, predictor {cfg.predictor.kind}) ...", file=sys.stderr)
-    result = reconstruct(str(cap), str(out / "run"), cfg, args.store, args.force, args.no_flow)
+    with progress():
+        result = reconstruct(str(cap), str(out / "run"), cfg, args.store, args.force, args.no_flow)
     print("[3/3] evaluation against ground truth", file=sys.stderr)
     metrics = result.get("metrics") or {}
     print("NOTE: predictions were SIMULATED from ground truth (simulated predictor, noise "

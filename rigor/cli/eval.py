@@ -38,13 +38,15 @@ def format_table(m: dict) -> str:
 
 
 def run(args) -> int:
+    from rigor.cli.progress import progress
     from rigor.eval.config import EvalConfig
     from rigor.eval.evaluate import evaluate_run, to_strict_json, write_metrics
 
     cfg = EvalConfig.model_validate({"association": {"ignore_before_s": args.ignore_before_s},
                                      "icp": {"enabled": not args.no_icp}})
-    metrics = evaluate_run(args.run_dir, args.gt_trajectory, args.gt_cloud, args.floorplan,
-                           args.floorplan_resolution_m, args.floor_z, args.ceiling_z, cfg)
+    with progress() as show:
+        metrics = evaluate_run(args.run_dir, args.gt_trajectory, args.gt_cloud, args.floorplan,
+                               args.floorplan_resolution_m, args.floor_z, args.ceiling_z, cfg, progress=show)
     path = write_metrics(args.run_dir, metrics)
     print(format_table(to_strict_json(metrics.to_json())))
     print(f"wrote {path}")

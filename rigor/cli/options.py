@@ -1,8 +1,6 @@
 """Options shared by `rigor run`, `rigor demo` and `rigor ablate`, and the effective config they build."""
 from __future__ import annotations
 
-import sys
-
 import yaml
 
 from rigor.config import PRESETS, RigorConfig, load_config
@@ -45,19 +43,3 @@ def config_from_args(args, synthetic: bool) -> RigorConfig:
         over["masker.static_mask"] = args.static_mask
     return load_config(args.preset, args.config, over)
 
-
-def progress_printer():
-    """A compact progress bar per stage on stderr (one line, rewritten on a terminal)."""
-    state = {"stage": None}
-
-    def show(stage: str, done: int, total: int) -> None:
-        stream = sys.stderr
-        if not stream.isatty() and done not in (total,) and total > 1 and done % max(1, total // 4):
-            return
-        width = 24
-        fill = int(width * done / max(total, 1))
-        end = "\n" if done == total else ""
-        stream.write(f"\r  {stage:<9} [{'#' * fill}{'.' * (width - fill)}] {done}/{total}{end}")
-        stream.flush()
-        state["stage"] = stage
-    return show

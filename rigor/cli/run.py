@@ -4,7 +4,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rigor.cli.options import add_config_args, config_from_args, progress_printer
+from rigor.cli.options import add_config_args, config_from_args
+from rigor.cli.progress import progress
 from rigor.io.readers import open_capture
 
 
@@ -17,12 +18,13 @@ def add_parser(sub) -> None:
 
 
 def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_flow: bool) -> dict:
-    """Run one reconstruction (flow or direct) and its evaluation; returns {summary, metrics}."""
+    """Run one reconstruction (flow or direct) and its evaluation; returns {summary, metrics}. Progress goes
+    to the command's display (:func:`rigor.cli.progress.progress`) when one is open."""
     if no_flow:
         from rigor.pipeline.prepare import prepare_run
         from rigor.pipeline.run import run_recipe
 
-        ctx = prepare_run(capture, out, cfg, store, force, progress=progress_printer())
+        ctx = prepare_run(capture, out, cfg, store, force)
         return run_recipe(ctx)
     from flows.reconstruct import reconstruct_sequence
 
@@ -32,6 +34,7 @@ def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_
 def run(args) -> int:
     synthetic = open_capture(Path(args.capture)).ground_truth is not None
     cfg = config_from_args(args, synthetic)
-    result = reconstruct(args.capture, args.out, cfg, args.store, args.force, args.no_flow)
+    with progress():
+        result = reconstruct(args.capture, args.out, cfg, args.store, args.force, args.no_flow)
     print(json.dumps(result["summary"], indent=1))
     return 0

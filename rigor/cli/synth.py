@@ -42,16 +42,19 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def run(args) -> int:
+    from rigor.cli.progress import progress
     from rigor.synthetic.capture_writer import synthesize_capture
 
     for flag, path in (("--trajectory", args.trajectory), ("--floorplan", args.floorplan)):
         if path is not None and not path.is_file():
             raise ConfigError(f"{flag} {path}: file not found")
     t0 = time.perf_counter()
-    cap = synthesize_capture(args.out, world=args.world, n_panoramas=args.panoramas, size=parse_size(args.size),
-                             rate_hz=args.rate_hz, trajectory_tum=args.trajectory, floorplan=args.floorplan,
-                             floorplan_resolution_m=args.floorplan_resolution_m, people=args.people,
-                             seed=args.seed, walk=args.walk, length_m=args.length_m, revisits=args.revisits)
+    with progress() as show:
+        cap = synthesize_capture(args.out, world=args.world, n_panoramas=args.panoramas, size=parse_size(args.size),
+                                 rate_hz=args.rate_hz, trajectory_tum=args.trajectory, floorplan=args.floorplan,
+                                 floorplan_resolution_m=args.floorplan_resolution_m, people=args.people,
+                                 seed=args.seed, walk=args.walk, length_m=args.length_m, revisits=args.revisits,
+                                 progress=show)
     w, h = cap.equirect_size
     walk = cap.ground_truth.world["synth"]["walk"]
     tour = cap.ground_truth.world.get("tour")

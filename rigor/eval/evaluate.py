@@ -89,19 +89,23 @@ def _cloud(path: Path, what: str) -> np.ndarray:
 def evaluate_run(run_dir: str | Path, gt_trajectory: str | Path, gt_cloud: str | Path | None = None,
                  floorplan: str | Path | None = None, floorplan_resolution_m: float = 0.01,
                  floor_z_m: float | None = None, ceiling_z_m: float | None = None,
-                 config: EvalConfig | None = None) -> Metrics:
+                 config: EvalConfig | None = None, progress=None) -> Metrics:
     """Evaluate ``run_dir`` against a GT TUM trajectory and optionally a GT PLY cloud (GT frame, metres).
 
     With a floor plan (PNG, 0 = wall, ``floorplan_resolution_m`` per pixel, bottom-left = world (0, 0)) or
     explicit heights, both clouds are cropped to the ROI after registration. Raises :class:`RigorError`
     subclasses on bad input, and :class:`EvalError` when a GT cloud is given but coverage < ``min_coverage``.
+    ``progress(stage, i, n)``, when given, is called after each step (trajectory; with a GT cloud also registration and cloud metrics).
     """
+    steps = 1 if gt_cloud is None else 3
+    tick = (lambda i: progress("evaluate", i, steps)) if progress else (lambda i: None)
     cfg = config or EvalConfig()
     rec = Path(run_dir) / "reconstruction"
     est = read_tum(_require(rec / "trajectory.tum", "estimated trajectory"))
     gt = read_tum(_require(Path(gt_trajectory), "GT trajectory"))
     assoc = associate(est.timestamps_s, est.positions, gt.timestamps_s, gt.positions, cfg.association)
     traj = trajectory_metrics(assoc, cfg.trajectory)
+    tick(1)
     loops = count_true(rec / "loops.csv", "accepted")
     repairs = count_true(rec / "rig_repair.csv", "applied")
     base = dict(trajectory=traj, n_panoramas=len(est), n_loops_candidates=loops[0] if loops else None,
@@ -124,9 +128,11 @@ def evaluate_run(run_dir: str | Path, gt_trajectory: str | Path, gt_cloud: str |
         raise EvalError(f"only {len(gt_roi)} GT points inside the region of interest: check the floor plan, "
                         "its resolution and the floor/ceiling heights")
     reg = register_cloud(pred, gt_roi, traj.S_gt_est_sim3, cfg.icp)
+    tick(2)
     aligned = reg.S_gt_rec.apply(pred)
     pred_roi = aligned[roi.contains(aligned)] if roi else aligned
     cm = cloud_metrics(pred_roi, gt_roi, cfg.cloud.thresholds_m)
+    tick(3)
     return Metrics(**base, cloud=cm, registration=reg, roi=roi, n_points_pred_total=len(pred),
                    n_points_gt_total=len(gt_pts))
 

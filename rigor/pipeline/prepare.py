@@ -43,11 +43,22 @@ def check_out_dir(out_dir: Path, capture_key: str, force: bool) -> None:
                              f"{capture_key[:12]}); choose another --out or pass --force")
 
 
+_PROGRESS_HOOK = None  # the command's progress display (rigor.cli.progress), used when a caller passes none
+
+
+def set_progress_hook(hook):
+    """Make ``hook(stage, i, n)`` the progress of runs prepared without one (e.g. inside the Prefect flow);
+    returns the previous hook (None clears it)."""
+    global _PROGRESS_HOOK
+    previous, _PROGRESS_HOOK = _PROGRESS_HOOK, hook
+    return previous
+
+
 def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig, store_url: str | None = None,
                 force: bool = False, progress=None) -> RunContext:
     """Open the capture, check ``out_dir`` (see :func:`check_out_dir`), build the backends (missing weights
     fail here), open the store (default ``out_dir/artifacts``) and the run log; ``progress(stage, i, n)``
-    is called after each unit when given."""
+    is called after each unit when given (else the hook of :func:`set_progress_hook`, if any)."""
     capture = open_capture(Path(capture_path))
     out_dir = Path(out_dir)
     capture_key = capture.digest()
@@ -58,7 +69,7 @@ def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig,
     runlog = RunLog(out_dir / "run.json", capture=str(Path(capture_path).resolve()), input_digest=capture_key,
                     config=cfg.model_dump(mode="json"), versions=versions(), store=store.url)
     ctx = RunContext(capture=capture, cfg=cfg, store=store, out_dir=out_dir, runlog=runlog,
-                     capture_key=capture_key, progress=progress)
+                     capture_key=capture_key, progress=progress or _PROGRESS_HOOK)
     ctx.__dict__.update(backends)  # RunContext's cached backend properties
     return ctx
 

@@ -26,6 +26,8 @@ def serial_mapper(ctx: RunContext) -> Mapper:
     """The direct runner's mapper: each unit in order, in this process, reporting progress."""
     def run(stage: str, fn: Callable, arg_list: list[tuple]) -> list:
         out = []
+        if ctx.progress:
+            ctx.progress(stage, 0, len(arg_list))
         for i, args in enumerate(arg_list):
             out.append(fn(*args))
             if ctx.progress:

@@ -116,7 +116,7 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
                        rate_hz: float = 3.0, trajectory_tum: str | Path | None = None,
                        floorplan: str | Path | None = None, floorplan_resolution_m: float = 0.01,
                        people: int = 0, seed: int = 0, gt_vis_width: int = VIS_WIDTH, walk: str | None = None,
-                       length_m: float | None = None, revisits: int = 0) -> Capture:
+                       length_m: float | None = None, revisits: int = 0, progress=None) -> Capture:
     """Render a synthetic capture into ``out_dir`` (new or empty) and return its :class:`Capture`.
 
     ``size`` = (W, H) of the panoramas, W = 2 H. ``n_panoramas`` None = 120 (loop) or every sample of the
@@ -124,6 +124,7 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
     needs ``floorplan`` (PNG) and either ``trajectory_tum`` or ``walk="tour"`` with ``length_m`` (and
     ``revisits``); see :func:`plan_capture`.
     ``gt_vis_width``: narrowest equirect whose rays decide which surfaces the GT cloud holds (tests lower it).
+    ``progress(stage, i, n)``, when given, is called after each panorama and after the GT cloud.
     """
     walk_kind = walk
     width, height = (int(x) for x in size)
@@ -148,11 +149,18 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
         for sub in ("panoramas", "gt/depth", "gt/masks"):
             (tmp / sub).mkdir(parents=True)
         seen = SeenVoxels()
-        panos = [_write_panorama(renderer, walk, i, (width, height), tmp, seen, gt_vis_width)
-                 for i in range(len(walk))]
+        panos = []
+        if progress:
+            progress("panoramas", 0, len(walk))
+        for i in range(len(walk)):
+            panos.append(_write_panorama(renderer, walk, i, (width, height), tmp, seen, gt_vis_width))
+            if progress:
+                progress("panoramas", i + 1, len(walk))
         write_tum(tmp / "gt/trajectory.tum", Trajectory(walk.timestamps_s.copy(), walk.T_world_pano.copy()))
         pts, cols = gt_cloud(renderer, seen, seed=seed)
         write_ply(tmp / "gt/cloud.ply", pts, cols)
+        if progress:
+            progress("gt cloud", 1, 1)
         gt = GroundTruth(trajectory="gt/trajectory.tum", cloud="gt/cloud.ply", depth_dir="gt/depth",
                          mask_dir="gt/masks", world=params)
         capture = Capture(root=str(out), source="synthetic", equirect_size=(width, height),
