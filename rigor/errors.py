@@ -24,6 +24,10 @@ class WeightsMissingError(BackendError):
     """A backend's checkpoint is missing or does not verify."""
 
 
+class WeightsFetchError(BackendError):
+    """A checkpoint download failed or what arrived does not verify (truncated, wrong sha256)."""
+
+
 class PredictionError(BackendError):
     """A prediction is unusable: NaN/inf depth, empty confidence, wrong shapes."""
 

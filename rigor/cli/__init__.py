@@ -10,7 +10,7 @@ import sys
 
 from rigor.errors import RigorError
 
-COMMANDS = ("synth", "render", "run", "demo", "ablate", "eval", "status", "doctor", "view")
+COMMANDS = ("synth", "render", "run", "demo", "ablate", "eval", "status", "doctor", "view", "weights")
 
 
 def build_parser() -> argparse.ArgumentParser:

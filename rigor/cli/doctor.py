@@ -166,7 +166,24 @@ def format_report(report: dict) -> str:
     return "\n".join(lines)
 
 
+RECORDED = {"da3_weights": "predictor.da3.weights", "salad_weights": "descriptor.salad.weights",
+            "detector_weights": "masker.grounded_sam.detector_weights",
+            "segmenter_weights": "masker.grounded_sam.segmenter_weights"}
+
+
+def with_recorded_weights(args):
+    """Flags left unset take what `rigor weights fetch` recorded (rigor.config.user_weights)."""
+    from rigor.config.user_weights import read_weights_file
+
+    recorded = read_weights_file()
+    for attr, key in RECORDED.items():
+        if getattr(args, attr) is None and key in recorded:
+            setattr(args, attr, recorded[key])
+    return args
+
+
 def run(args) -> int:
+    args = with_recorded_weights(args)
     report = {"device": device_report(), "backends": backend_report(args)}
     print(json.dumps(report, indent=2) if args.json else format_report(report))
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 import yaml
 
 from rigor.config import PRESETS, RigorConfig, load_config
+from rigor.config.user_weights import read_weights_file, weights_overrides
 from rigor.errors import ConfigError
 
 
@@ -41,5 +42,7 @@ def config_from_args(args, synthetic: bool) -> RigorConfig:
     over["masker.kind"] = args.masker or ("oracle" if synthetic else "none")
     if args.static_mask:
         over["masker.static_mask"] = args.static_mask
-    return load_config(args.preset, args.config, over)
+    cfg = load_config(args.preset, args.config, over)
+    recorded = weights_overrides(cfg, read_weights_file())  # what `rigor weights fetch` recorded
+    return load_config(args.preset, args.config, {**recorded, **over}) if recorded else cfg
 
