@@ -22,7 +22,7 @@ DPI = 80
 def to_png(fig) -> bytes:
     """Render and close ``fig``; PNG bytes without a timestamp."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None}, bbox_inches="tight", pad_inches=0.1)
+    fig.savefig(buf, format="png", dpi=DPI, metadata={"Software": None})
     plt.close(fig)
     return buf.getvalue()
 
@@ -49,6 +49,12 @@ def plan_image(ax, plan: np.ndarray, resolution_m: float) -> None:
               extent=(-r / 2, (W - 0.5) * r, -r / 2, (H - 0.5) * r), interpolation="nearest")
 
 
+def plan_figsize(uv: np.ndarray, width_in: float = 7.0, extra_in: float = 1.2) -> tuple[float, float]:
+    """A figure size whose plot area has the aspect of the points ``uv`` (N, 2) (clamped to 0.35..1.6)."""
+    d = np.ptp(uv, axis=0) + 1e-9
+    return width_in, extra_in + (width_in - 1.6) * float(np.clip(d[1] / d[0], 0.35, 1.6))
+
+
 def _fit_view(ax, uv: np.ndarray) -> float:
     lo, hi = uv.min(0), uv.max(0)
     span = float(max(hi - lo)) or 1.0
@@ -65,9 +71,9 @@ def top_view(centres: np.ndarray, frame: Frame, loops: list[tuple[int, int, bool
     """Top view of the panorama ``centres`` (P, 3) in ``frame``; ``gt`` (M, 3) grey, the estimate's matched
     samples ``est_samples`` (M, 3) coloured by ``err_m`` (M,) when evaluated; loop candidates between
     panoramas (green accepted, red dashed rejected); start, end and a scale bar in metres."""
-    fig, ax = plt.subplots(figsize=(7, 6))
     uv = points_to_plane(centres, frame)[0]
     extent = [uv] + ([points_to_plane(gt, frame)[0]] if gt is not None else [])
+    fig, ax = plt.subplots(figsize=plan_figsize(np.vstack(extent)))
     if plan is not None:
         plan_image(ax, *plan)
     if gt is not None:
@@ -77,7 +83,7 @@ def top_view(centres: np.ndarray, frame: Frame, loops: list[tuple[int, int, bool
     if est_samples is not None and err_m is not None:
         s = points_to_plane(est_samples, frame)[0]
         sc = ax.scatter(s[:, 0], s[:, 1], c=err_m, cmap="plasma", s=9, zorder=3)
-        fig.colorbar(sc, ax=ax, shrink=0.7, label="position error [m]")
+        fig.colorbar(sc, ax=ax, fraction=0.04, pad=0.02, label="position error [m]")
     for a, b, ok in loops:
         ax.plot(*zip(uv[a], uv[b]), color=ACCEPTED if ok else REJECTED, lw=1.2, ls="-" if ok else "--", zorder=4)
     ax.plot([], [], color=ACCEPTED, label="loop accepted")
@@ -89,6 +95,7 @@ def top_view(centres: np.ndarray, frame: Frame, loops: list[tuple[int, int, bool
     ax.legend(loc="upper left", fontsize=8, framealpha=0.8)
     ax.set_title(("ground plane of the ground truth" if frame == "z-up" else "ground plane of block 0") +
                  " (seen from above)", fontsize=10)
+    fig.tight_layout()
     return to_png(fig)
 
 
@@ -105,14 +112,15 @@ def _density(ax, uv: np.ndarray, h: np.ndarray, cell_m: float) -> None:
     rgba[..., 3] = np.log1p(n) / max(np.log1p(n).max(), 1e-9)
     ax.imshow(np.swapaxes(rgba, 0, 1), origin="lower", extent=(*rng[0], *rng[1]), interpolation="nearest", zorder=1)
     sm = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(hlo, hhi))
-    ax.figure.colorbar(sm, ax=ax, shrink=0.7, label="height [m]")
+    ax.figure.colorbar(sm, ax=ax, fraction=0.04, pad=0.02, label="height [m]")
 
 
 def cloud_views(points: np.ndarray, frame: Frame, plan: tuple[np.ndarray, float] | None = None) -> bytes:
     """The fused cloud (N, 3) in ``frame``: plan view (height-coloured density, the floor plan underneath when
     given) and one side view (first plane axis against height)."""
     uv, h = points_to_plane(points, frame)
-    fig, (top, side) = plt.subplots(2, 1, figsize=(7, 8.5), gridspec_kw={"height_ratios": [3, 1]})
+    fig_w, fig_h = plan_figsize(uv, extra_in=0.8)
+    fig, (top, side) = plt.subplots(2, 1, figsize=(fig_w, fig_h + 2.2), gridspec_kw={"height_ratios": [fig_h, 2.2]})
     if plan is not None:
         plan_image(top, *plan)
     span = _fit_view(top, uv)
