@@ -28,18 +28,15 @@ def _run(url: str, profile: Path, extra: list[str], timeout_s: float) -> str:
     return out.stdout
 
 
-def dump_dom(url: str, profile: Path, budget_ms: int = 5000, timeout_s: float = 90) -> str:
-    """The DOM after the page's scripts ran (``budget_ms`` of virtual time)."""
-    return _run(url, profile, [f"--virtual-time-budget={budget_ms}", "--dump-dom"], timeout_s)
-
-
-def screenshot(url: str, profile: Path, out: Path, budget_ms: int = 5000, timeout_s: float = 90) -> np.ndarray:
-    """A (H, W, 3) RGB uint8 screenshot of the page at :data:`WINDOW`."""
-    _run(url, profile, [f"--virtual-time-budget={budget_ms}", f"--screenshot={out}"], timeout_s)
+def dom_and_screenshot(url: str, profile: Path, out: Path, budget_ms: int = 5000,
+                       timeout_s: float = 90) -> tuple[str, np.ndarray]:
+    """The DOM after the page's scripts ran (``budget_ms`` of virtual time) and a (H, W, 3) RGB uint8
+    screenshot at :data:`WINDOW`, from one browser run."""
+    dom = _run(url, profile, [f"--virtual-time-budget={budget_ms}", "--dump-dom", f"--screenshot={out}"], timeout_s)
     img = cv2.imread(str(out), cv2.IMREAD_COLOR)
     if img is None:
         raise AssertionError(f"chromium wrote no screenshot to {out}")
-    return img[..., ::-1]
+    return dom, img[..., ::-1]
 
 
 def probe_result(dom: str, element_id: str) -> str:

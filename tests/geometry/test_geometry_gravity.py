@@ -26,7 +26,10 @@ def test_a_panorama_frame_seen_in_the_world_keeps_plane_and_height():
     assert np.allclose(h_p, h_w, atol=1e-12)
     assert np.allclose(np.linalg.norm(uv_p, axis=1), np.linalg.norm(uv_w, axis=1), atol=1e-12)
     # the same turn, not a mirror: signed areas agree
-    area = lambda uv: np.cross(uv[1] - uv[0], uv[2] - uv[0])  # noqa: E731
+    def area(uv):
+        (ax, ay), (bx, by) = uv[1] - uv[0], uv[2] - uv[0]
+        return ax * by - ay * bx
+
     assert np.sign(area(uv_p)) == np.sign(area(uv_w))
 
 

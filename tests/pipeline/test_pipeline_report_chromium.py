@@ -1,9 +1,11 @@
-"""The demo's report.html as a person sees it: rendered by headless Chromium, every image loads, and the top
-view's drawn pixels span both axes with the ground-truth (grey) and estimate (coloured) traces."""
+"""A run's report.html as a person sees it: rendered by headless Chromium, every image loads, and the top view's
+drawn pixels span both axes with the ground-truth (grey) and estimate (coloured) traces. The run is `rigor run`
+of the session's small synthetic capture at the demo's test sizes (the page `rigor demo` writes, without
+synthesizing another capture)."""
 import json
 
 import numpy as np
-from chromium_helpers import dump_dom, probe_result, screenshot
+from chromium_helpers import dom_and_screenshot, probe_result
 from pipeline_fixtures import TINY
 
 from rigor.cli import main
@@ -23,16 +25,17 @@ def _spread(mask: np.ndarray) -> tuple[float, float]:
     return (np.percentile(xs, 95) - np.percentile(xs, 5)) / w, (np.percentile(ys, 95) - np.percentile(ys, 5)) / h
 
 
-def test_the_demo_report_renders_in_chromium(tmp_path):
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--panoramas", "24", "--size", "256x128", "--no-flow", *TINY]) == 0
-    page = out / "run" / "reconstruction" / "report.html"
+def test_the_report_renders_in_chromium(small_capture, tmp_path):
+    out = tmp_path / "run"
+    assert main(["run", str(small_capture), "--out", str(out), "--no-flow", *TINY]) == 0
+    page = out / "reconstruction" / "report.html"
     probed = tmp_path / "probed.html"
     probed.write_text(page.read_text().replace("</body>", PROBE))
-    result = json.loads(probe_result(dump_dom(probed.as_uri(), tmp_path / "chrome"), "probe"))
+    dom, shot = dom_and_screenshot(probed.as_uri(), tmp_path / "chrome", tmp_path / "shot.png")
+    result = json.loads(probe_result(dom, "probe"))
     assert len(result["imgs"]) >= 5 and all(i["ok"] for i in result["imgs"]), result["imgs"]
     assert result["dpr"] == 1
-    shot = screenshot(probed.as_uri(), tmp_path / "chrome", tmp_path / "shot.png").astype(int)
+    shot = shot.astype(int)
     x, y, w, h = (int(round(v)) for v in result["top"])
     top = shot[y:y + h, x:x + int(0.8 * w)]  # the plot without its colour bar
     sat = top.max(axis=2) - top.min(axis=2)
