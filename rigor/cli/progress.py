@@ -1,10 +1,10 @@
 """Progress of the commands a person waits for (``rigor synth/run/demo/ablate/eval``): the one owner.
 
-Every long step reports ``(stage, done, total)`` (``done = 0`` when it starts). On a terminal :class:`StageProgress` draws one rich bar
-per stage with its count, elapsed time and ETA (log lines scroll above the bars); when stderr is not a
-terminal it writes a few plain lines per stage (the first unit, every quarter, the last) with the same
-numbers. :func:`progress` opens one for a command and makes it the run's hook
-(:func:`rigor.pipeline.prepare.set_progress_hook`), so the Prefect flow path reports like the direct one.
+Every long step reports ``(stage, done, total)`` (``done = 0`` when it starts). On a terminal
+:class:`StageProgress` draws one rich bar per stage with its count, elapsed time and ETA (log lines scroll
+above the bars); when stderr is not a terminal it writes a few plain lines per stage (the first unit, every
+quarter, the last) with the same numbers. :func:`progress` opens one for a command and makes it the run's
+hook (:func:`rigor.pipeline.prepare.set_progress_hook`), so the Prefect flow path reports like the direct one.
 """
 from __future__ import annotations
 

@@ -95,7 +95,8 @@ def evaluate_run(run_dir: str | Path, gt_trajectory: str | Path, gt_cloud: str |
     With a floor plan (PNG, 0 = wall, ``floorplan_resolution_m`` per pixel, bottom-left = world (0, 0)) or
     explicit heights, both clouds are cropped to the ROI after registration. Raises :class:`RigorError`
     subclasses on bad input, and :class:`EvalError` when a GT cloud is given but coverage < ``min_coverage``.
-    ``progress(stage, i, n)``, when given, is called after each step (trajectory; with a GT cloud also registration and cloud metrics).
+    ``progress(stage, i, n)``, when given, is called after each step (trajectory; with a GT cloud also
+    registration and cloud metrics).
     """
     steps = 1 if gt_cloud is None else 3
     tick = (lambda i: progress("evaluate", i, steps)) if progress else (lambda i: None)

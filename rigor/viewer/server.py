@@ -32,7 +32,8 @@ def build_scene(server, scene: ViewerScene, max_cameras: int = 300, point_size_m
     for i in range(0, len(T), step):
         api.add_camera_frustum(f"/cameras/{i:05d}", fov=float(FOV_RAD), aspect=ASPECT, scale=max(span / 60, 0.05),
                                color=(31, 119, 180), wxyz=_wxyz(T[i, :3, :3]), position=T[i, :3, 3])
-    for name, sel, colour in (("accepted", scene.accepted, (44, 160, 44)), ("rejected", ~scene.accepted, (214, 39, 40))):
+    edges = (("accepted", scene.accepted, (44, 160, 44)), ("rejected", ~scene.accepted, (214, 39, 40)))
+    for name, sel, colour in edges:
         if sel.any():
             api.add_line_segments(f"/loops/{name}", scene.loops[sel], colour, thickness=4, thickness_units="screen")
     if scene.plan is not None:
