@@ -100,6 +100,7 @@ def evaluate_run(run_dir: str | Path, gt_trajectory: str | Path, gt_cloud: str |
     """
     steps = 1 if gt_cloud is None else 3
     tick = (lambda i: progress("evaluate", i, steps)) if progress else (lambda i: None)
+    tick(0)
     cfg = config or EvalConfig()
     rec = Path(run_dir) / "reconstruction"
     est = read_tum(_require(rec / "trajectory.tum", "estimated trajectory"))
