@@ -45,10 +45,11 @@ def old_layouts() -> dict:
             PoseGraph: graph, FuseAttrs: {"stats": stats}}
 
 
-# Fields added since (align and graph VERSION 2, so their units never read older artifacts): they read back
-# with their defaults and are written out.
+# Fields added since (align and graph VERSION 2, verify VERSION 4, so their units never read older artifacts):
+# they read back with their defaults and are written out.
 ADDED = {Alignment: lambda d: d["edges"][0]["diagnostics"].update(spread_m=None),
-         PoseGraph: lambda d: d["result"].update(loops=[], solves=0)}
+         PoseGraph: lambda d: d["result"].update(loops=[], solves=0),
+         VerifiedLoop: lambda d: d["verification"].update(separation_m=None)}
 
 
 def test_earlier_stores_read_back_typed_and_write_out_unchanged():
