@@ -6,6 +6,7 @@ from pydantic import Field
 
 from rigor.config.backends import DescriptorConfig, MaskerConfig, PredictorConfig
 from rigor.config.base import Section
+from rigor.config.capture_in import BagConfig, LevelConfig, StitchConfig
 from rigor.config.stages import (AlignConfig, BlocksConfig, FusionConfig, GraphConfig, RenderConfig,
                                  RepairConfig, RetrievalConfig, VerifyConfig)
 
@@ -23,3 +24,6 @@ class RigorConfig(Section):
     verify: VerifyConfig = Field(default_factory=VerifyConfig, description="loop verification")
     graph: GraphConfig = Field(default_factory=GraphConfig, description="Sim(3) pose graph")
     fusion: FusionConfig = Field(default_factory=FusionConfig, description="owner-point fusion")
+    bag: BagConfig = Field(default_factory=BagConfig, description="reading a ROS 2 bag of the dual-fisheye rig")
+    stitch: StitchConfig = Field(default_factory=StitchConfig, description="fisheye pair -> equirect")
+    level: LevelConfig = Field(default_factory=LevelConfig, description="IMU levelling of the equirect")

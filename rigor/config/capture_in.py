@@ -1,0 +1,39 @@
+"""Config sections of the bag front end: reading a ROS 2 bag (``bag``), stitching the two fisheyes into one
+equirect (``stitch``) and IMU levelling (``level``). Defaults follow the reference pipeline (stage A and §2
+of the reference notes); docs/bags.md describes them."""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from rigor.config.base import Section
+
+
+class BagConfig(Section):
+    cam0_topic: str = Field("/cam0/image_raw/compressed", description="cam0 sensor_msgs/CompressedImage topic")
+    cam1_topic: str = Field("/cam1/image_raw/compressed", description="cam1 sensor_msgs/CompressedImage topic")
+    imu_topic: str = Field("/imu/data_raw", description="sensor_msgs/Imu topic")
+    rate_hz: float = Field(3.0, gt=0, description="panorama rate: the cam0 frame nearest each target time")
+    sync_tolerance_s: float = Field(0.005, gt=0, description="cam1 frame used only within this of the cam0 stamp")
+    max_bad_fraction: float = Field(0.01, ge=0, le=1, description="the run fails when more selected frames are "
+                                    "undecodable or unsynchronised")
+    max_imu_gap_s: float = Field(0.5, gt=0, description="a longer gap between IMU samples fails the run")
+    frames_per_chunk: int = Field(8, ge=1, description="panoramas per cached stitch unit")
+
+
+class StitchConfig(Section):
+    width_px: int | None = Field(None, ge=16, description="equirect width (even); None = max(1024, 2 x the "
+                                 "narrower camera's width), the reference's size rule")
+    fov_deg: float = Field(195.0, gt=90, lt=360, description="field of view of each fisheye; rays beyond half "
+                           "of it from the optical axis are not taken from that camera")
+    sphere_radius_m: float = Field(10.0, gt=0, description="virtual sphere that moves cam0 rays to cam1")
+
+
+class LevelConfig(Section):
+    method: Literal["complementary", "none"] = Field("complementary", description="complementary filter of "
+                                                     "accelerometer and gyroscope; none = nominal rig frame only")
+    tau_s: float = Field(2.0, gt=0, description="time constant of the complementary filter")
+    accel_gate_sigma: float = Field(0.2, gt=0, description="accelerometer weight exp(-((|a|-g0)/(sigma g0))^2/2)")
+    use_timeshift: bool = Field(True, description="associate IMU samples at t_cam + timeshift_cam_imu "
+                                "(the reference does not)")
