@@ -1,18 +1,28 @@
-"""`rigor run CAPTURE --out DIR`: reconstruct a capture (through the Prefect flow in embedded mode)."""
+"""`rigor run CAPTURE --out DIR`: reconstruct a capture (through the Prefect flow in embedded mode).
+
+A ROS 2 bag folder (``metadata.yaml``) is a capture too: it is first stitched and levelled into
+``DIR/capture`` (cached units in the run's store, docs/bags.md), then reconstructed like any folder."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+from rigor.cli.bag_options import add_bag_args, bag_overrides, stitch_from_args, synthetic_bag
 from rigor.cli.options import add_config_args, config_from_args, progress_printer
+from rigor.errors import ConfigError
+from rigor.io.bag import is_bag_dir
 from rigor.io.readers import open_capture
+
+STITCHED_DIR = "capture"
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("run", help="reconstruct a capture")
-    p.add_argument("capture", help="capture folder (capture.json or equirect images) or a video file")
+    p.add_argument("capture", help="capture folder (capture.json or equirect images), a video file or a ROS 2 "
+                                   "bag folder (with --calib)")
     p.add_argument("--out", required=True, help="run directory")
     add_config_args(p)
+    add_bag_args(p)
     p.set_defaults(func=run)
 
 
@@ -30,8 +40,21 @@ def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_
 
 
 def run(args) -> int:
-    synthetic = open_capture(Path(args.capture)).ground_truth is not None
-    cfg = config_from_args(args, synthetic)
-    result = reconstruct(args.capture, args.out, cfg, args.store, args.force, args.no_flow)
+    path = Path(args.capture)
+    if is_bag_dir(path):
+        args.set = list(args.set) + bag_overrides(args)
+        cfg = config_from_args(args, synthetic_bag(path))
+        store = args.store or str((Path(args.out) / "artifacts").resolve())
+        stitched = Path(args.out) / STITCHED_DIR
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+        stitch_from_args(args, path, cfg, store, stitched, progress_printer())
+        capture = str(stitched)
+    else:
+        if args.calib is not None or args.device_mask or args.rate_hz is not None:
+            raise ConfigError(f"{path}: --calib, --device-mask and --rate-hz are for ROS 2 bag folders "
+                              "(with metadata.yaml)")
+        cfg = config_from_args(args, open_capture(path).ground_truth is not None)
+        capture = args.capture
+    result = reconstruct(capture, args.out, cfg, args.store, args.force, args.no_flow)
     print(json.dumps(result["summary"], indent=1))
     return 0

@@ -58,7 +58,7 @@ class Capture(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     root: str = Field(description="folder the relative paths are resolved against")
-    source: str = Field(default="folder", description="folder | video | synthetic")
+    source: str = Field(default="folder", description="folder | video | synthetic | bag (stitched from a ROS 2 bag)")
     video: str | None = Field(default=None, description="video file, when source == 'video'")
     equirect_size: tuple[int, int] = Field(description="(width, height) of every panorama, width = 2 height")
     panoramas: tuple[Panorama, ...] = Field(description="panoramas in time order")

@@ -52,6 +52,9 @@ def open_capture(path: str | os.PathLike, *, rate_hz: float = 3.0, frames_dir: s
     if p.is_file() and p.name == "capture.json":
         p = p.parent
     if p.is_dir():
+        if (p / "metadata.yaml").is_file() and not (p / "capture.json").is_file():
+            raise CaptureError(f"{p}: a ROS 2 bag; stitch it first: `rigor run {p} --calib CALIB.yaml ...` or "
+                               f"`rigor stitch {p} --calib CALIB.yaml --out CAPTURE_DIR`")
         if (p / "capture.json").is_file():
             if timestamps_csv is not None:
                 log.warning("%s has a capture.json; ignoring timestamps_csv=%s", p, timestamps_csv)

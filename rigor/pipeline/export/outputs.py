@@ -56,6 +56,10 @@ def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: 
               header="timestamp tx ty tz qx qy qz qw  (rig centre + base orientation, T_world_pano)")
     if suffix:
         return
+    body = body_poses(capture, panorama_poses(T_views))
+    if body is not None:
+        write_tum(out / f"trajectory_{capture.body_frame}.tum", Trajectory(ts, body),
+                  header=f"timestamp tx ty tz qx qy qz qw  (T_world_{capture.body_frame} = T_world_pano R_pano_body)")
     write_tum(out / "views.tum", Trajectory(np.repeat(ts, N_VIEWS), T_views),
               header="timestamp tx ty tz qx qy qz qw  (one row per view, names in views.csv)")
     with open(out / "views.csv", "w", newline="") as f:
@@ -67,6 +71,17 @@ def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: 
     np.savetxt(out / "camera_poses.txt", T_views.reshape(-1, 16), fmt="%.9g")
     np.savetxt(out / "intrinsic.txt", np.stack([K_views[:, 0, 0], K_views[:, 1, 1], K_views[:, 0, 2],
                                                 K_views[:, 1, 2]], 1), fmt="%.6f", header="fx fy cx cy")
+
+
+def body_poses(capture: Capture, T_world_pano: np.ndarray) -> np.ndarray | None:
+    """``T_world_body`` (P, 4, 4) of a capture with a body frame and every ``R_pano_body`` (a stitched bag:
+    the panorama is centred on the body, cam0, so only the rotation changes); None otherwise."""
+    if capture.body_frame is None or any(p.R_pano_body is None for p in capture.panoramas):
+        return None
+    R = np.stack([np.array(p.R_pano_body, dtype=np.float64).reshape(3, 3) for p in capture.panoramas])
+    out = np.array(T_world_pano, dtype=np.float64, copy=True)
+    out[:, :3, :3] = T_world_pano[:, :3, :3] @ R
+    return out
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
