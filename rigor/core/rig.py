@@ -62,9 +62,9 @@ class RigCalibration:
     def to_json(self) -> dict:
         """A JSON-able description (what the stitch key covers)."""
         def cam(c: RigCamera) -> dict:
-            return {"model": c.lens.model, "intrinsics": list(c.lens.intrinsics),
-                    "distortion": list(c.lens.distortion), "size": list(c.lens.size),
-                    "T_cam_imu": list(c.T_cam_imu_flat), "timeshift_cam_imu_s": c.timeshift_cam_imu_s}
+            return {"model": c.lens.model, "intrinsics": [float(x) for x in c.lens.intrinsics],
+                    "distortion": [float(x) for x in c.lens.distortion], "size": [int(x) for x in c.lens.size],
+                    "T_cam_imu": [float(x) for x in c.T_cam_imu_flat], "timeshift_cam_imu_s": float(c.timeshift_cam_imu_s)}
         return {"cam0": cam(self.cam0), "cam1": cam(self.cam1)}
 
     def digest(self) -> str:

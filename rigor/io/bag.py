@@ -142,7 +142,7 @@ def select_frames(index: BagIndex, cfg: BagConfig) -> Selection:
     """The cam0 frame nearest each target time ``t0 + k / rate_hz`` (duplicates dropped) and the cam1 frame
     nearest each, kept within ``sync_tolerance_s``."""
     t0 = index.cam0.stamps_s
-    targets = np.arange(t0[0], t0[-1] + 0.5 / cfg.rate_hz, 1.0 / cfg.rate_hz)
+    targets = np.arange(t0[0], t0[-1] + 1e-9, 1.0 / cfg.rate_hz)
     hi = np.clip(np.searchsorted(t0, targets), 1, max(len(t0) - 1, 1))
     lo = hi - 1
     pick = np.where(np.abs(t0[np.minimum(hi, len(t0) - 1)] - targets) < np.abs(targets - t0[lo]), hi, lo)

@@ -98,18 +98,20 @@ def write_kalibr(path: str | Path, calib: RigCalibration, topics: tuple[str, str
     for name, cam, topic in (("cam0", calib.cam0, topics[0]), ("cam1", calib.cam1, topics[1])):
         eq = cam.lens.model == "equidistant"
         doc[name] = {"T_cam_imu": cam.T_cam_imu.tolist(), "cam_overlaps": [],
-                     "camera_model": "pinhole" if eq else "eucm", "distortion_coeffs": list(cam.lens.distortion),
-                     "distortion_model": "equidistant" if eq else "none", "intrinsics": list(cam.lens.intrinsics),
-                     "resolution": list(cam.lens.size), "rostopic": topic,
-                     "timeshift_cam_imu": cam.timeshift_cam_imu_s}
+                     "camera_model": "pinhole" if eq else "eucm",
+                     "distortion_coeffs": [float(x) for x in cam.lens.distortion],
+                     "distortion_model": "equidistant" if eq else "none",
+                     "intrinsics": [float(x) for x in cam.lens.intrinsics],
+                     "resolution": [int(x) for x in cam.lens.size], "rostopic": topic,
+                     "timeshift_cam_imu": float(cam.timeshift_cam_imu_s)}
     Path(path).write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
 def write_imu_chain(path: str | Path, imu: ImuNoise, topic: str = "/imu/data_raw") -> None:
     """Write ``imu`` as a Kalibr imu chain."""
-    doc = {"imu0": {"accelerometer_noise_density": imu.accelerometer_noise_density,
-                    "accelerometer_random_walk": imu.accelerometer_random_walk,
-                    "gyroscope_noise_density": imu.gyroscope_noise_density,
-                    "gyroscope_random_walk": imu.gyroscope_random_walk, "model": "kalibr", "rostopic": topic,
-                    "update_rate": imu.update_rate_hz}}
+    doc = {"imu0": {"accelerometer_noise_density": float(imu.accelerometer_noise_density),
+                    "accelerometer_random_walk": float(imu.accelerometer_random_walk),
+                    "gyroscope_noise_density": float(imu.gyroscope_noise_density),
+                    "gyroscope_random_walk": float(imu.gyroscope_random_walk), "model": "kalibr", "rostopic": topic,
+                    "update_rate": float(imu.update_rate_hz)}}
     Path(path).write_text(yaml.safe_dump(doc, sort_keys=False))

@@ -10,7 +10,8 @@ Layout::
     DIR/gt/cloud.ply            static surfaces seen from the walk
     DIR/gt/world.json           parameters that rebuild the world (rigor.synthetic.worlds)
 
-Each fisheye pixel is unprojected through its calibrated model and ray-cast from its own camera centre
+The walk is planned at 3 Hz (the capture rate the walks are made for) and splined to the camera and IMU
+rates (``rigor.synthetic.handheld``). Each fisheye pixel is unprojected through its calibrated model and ray-cast from its own camera centre
 (cam1 at ``T_world_cam0 T_cam1_cam0^-1``); device-mask pixels (255) are dark grey. Camera time: the image
 stamped ``t`` was exposed at IMU time ``t + timeshift_cam_imu``; IMU stamps are IMU time. Images start at
 ``t0_s`` (10000 s), the IMU one second earlier (so the filter has settled). Written into a hidden sibling
@@ -45,6 +46,7 @@ log = logging.getLogger(__name__)
 T0_S = 10000.0
 IMU_LEAD_S = 1.0
 DEVICE_GREY = 40
+WALK_RATE_HZ = 3.0  # the walk is planned at capture rate (smooth), then splined to camera and IMU rates
 CAM1_LAG_S = 0.0007  # cam1's stamp trails cam0's by < 1 ms, within the 5 ms sync tolerance
 TOPICS = ("/cam0/image_raw/compressed", "/cam1/image_raw/compressed", "/imu/data_raw")
 
@@ -93,9 +95,9 @@ def synthesize_bag(out_dir: str | Path, calib: RigCalibration, *, masks: tuple =
         raise ConfigError(f"--storage {storage!r}: use sqlite3 or mcap")
     if not (cam_rate_hz > 0 and imu_rate_hz > 0 and 0 < scale <= 1):
         raise ConfigError("--cam-rate-hz and --imu-rate-hz must be > 0 and --scale in (0, 1]")
-    lead = IMU_LEAD_S + 0.3  # the walk also covers the IMU's lead and a tail
-    n = None if duration_s is None else max(2, int(round((duration_s + lead) * cam_rate_hz)) + 1)
-    walk, params = plan_capture(world=world, n_panoramas=n, rate_hz=cam_rate_hz, trajectory_tum=trajectory_tum,
+    lead = IMU_LEAD_S + 0.5  # the walk also covers the IMU's lead and a tail
+    n = None if duration_s is None else max(4, int(np.ceil((duration_s + lead) * WALK_RATE_HZ)) + 1)
+    walk, params = plan_capture(world=world, n_panoramas=n, rate_hz=WALK_RATE_HZ, trajectory_tum=trajectory_tum,
                                 floorplan=floorplan, floorplan_resolution_m=floorplan_resolution_m, people=0,
                                 seed=seed)
     shift = walk.timestamps_s[0] - (T0_S - IMU_LEAD_S - 0.1)  # walk time -> bag time
@@ -112,7 +114,7 @@ def synthesize_bag(out_dir: str | Path, calib: RigCalibration, *, masks: tuple =
         (tmp / "calib").mkdir()
         _write_calib(tmp / "calib", small, small_masks)
         renderer = Renderer(world_from_params(params))
-        t_cam = T0_S + np.arange(int(np.floor((walk.timestamps_s[-1] - 0.2 - T0_S) * cam_rate_hz)) + 1) / cam_rate_hz
+        t_cam = T0_S + np.arange(int(np.floor((walk.timestamps_s[-1] - 0.4 - T0_S) * cam_rate_hz)) + 1) / cam_rate_hz
         T_cam0 = _write_bag(tmp / "rosbag", small, small_masks, renderer, motion, t_cam, imu_rate_hz, storage,
                             jpeg_quality, seed)
         write_tum(tmp / "gt/trajectory_cam0.tum", Trajectory(t_cam, T_cam0),
