@@ -34,7 +34,7 @@ def tiny_bag(out: Path, rig: RigCalibration | None = None, **kw) -> Path:
     """A few seconds of the loop world: 4 Hz images, 100 Hz IMU (``kw`` overrides); returns ``out``."""
     from rigor.synthetic.bag_writer import synthesize_bag
 
-    args = dict(world="loop", duration_s=2.5, cam_rate_hz=4.0, imu_rate_hz=100.0, gt_vis_width=64)
+    args = dict(world="loop", duration_s=2.5, cam_rate_hz=4.0, imu_rate_hz=100.0, gt_vis_width=64, gt_spacing_m=0.1)
     args.update(kw)
     return synthesize_bag(out, rig or toy_rig(), **args)
 

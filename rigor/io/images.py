@@ -117,3 +117,21 @@ def _to_rgb8(im: Image.Image) -> np.ndarray:
     if im.mode == "RGB":
         return np.asarray(im, dtype=np.uint8).copy()
     return np.asarray(im.convert("RGB"), dtype=np.uint8).copy()
+
+
+def decode_image_bytes(data: bytes) -> np.ndarray | None:
+    """A compressed image message's payload (JPEG, PNG) -> (H, W, 3) RGB uint8, None when it does not decode."""
+    try:
+        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error:
+        return None
+    return None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def encode_jpeg(rgb: np.ndarray, quality: int = 90) -> np.ndarray:
+    """(H, W, 3) RGB uint8 -> JPEG bytes as a (N,) uint8 array (a CompressedImage payload)."""
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError("could not encode a JPEG image")
+    return buf.ravel()

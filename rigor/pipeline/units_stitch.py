@@ -30,6 +30,8 @@ from rigor.core.rig import RigCalibration
 from rigor.errors import CaptureError, ConfigError
 from rigor.io.bag import BagIndex, Selection, bag_file, check_imu, index_bag, read_pairs, select_frames
 from rigor.io.capture import Capture, Panorama
+from rigor.io.images import decode_image_bytes as decode
+from rigor.io.images import write_image
 from rigor.io.store import ArtifactStore
 from rigor.method.level import complementary_gravity, level_rotations, nearest_sample, rotate_equirect
 from rigor.method.stitch import R_S_CAM0, build_maps, stitch
@@ -97,15 +99,6 @@ def plan_bag(bag_dir: Path, calib: RigCalibration, calib_path: Path, masks: tupl
     return job
 
 
-def decode(data: bytes) -> np.ndarray | None:
-    """A JPEG/PNG message payload -> BGR (h, w, 3) uint8, None when it does not decode."""
-    try:
-        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-    except cv2.error:
-        return None
-    return img
-
-
 def _check_size(job: BagJob, cfg: RigorConfig) -> None:
     """Refuse a calibration whose resolution differs from the images (first decodable selected pair)."""
     for f, j0, j1 in read_pairs(job.index, cfg.bag, job.sel, list(range(min(3, len(job.sel.cam0))))):
@@ -129,7 +122,7 @@ def chunk_key(job: BagJob, cfg: RigorConfig, frames: list[int]) -> str:
 
 
 def stitch_chunk(job: BagJob, cfg: RigorConfig, store: ArtifactStore, maps_fn, frames: list[int]):
-    """Compute-or-reuse one chunk: arrays ``equirect`` (n, H, W, 3) uint8 BGR (levelled, frame P) and
+    """Compute-or-reuse one chunk: arrays ``equirect`` (n, H, W, 3) uint8 RGB (levelled, frame P) and
     ``ok`` (n,) bool (False: a message did not decode). Returns (ref, executed)."""
     def compute():
         maps = maps_fn()
@@ -194,8 +187,7 @@ def _write_capture(job: BagJob, cfg: RigorConfig, store: ArtifactStore, refs, ch
                 img = arrays["equirect"][k]
                 size = (img.shape[1], img.shape[0])
                 name = f"panoramas/{len(panos):06d}_{t:.6f}.png"
-                if not cv2.imwrite(str(tmp / name), img):
-                    raise CaptureError(f"{tmp / name}: could not write the panorama (disk full?)")
+                write_image(tmp / name, img)
                 panos.append(Panorama(index=len(panos), timestamp_s=t, file=name,
                                       R_pano_body=tuple(float(x) for x in job.R_P_cam0[f].ravel())))
         _check_bad(job, cfg, bad, n_sel)

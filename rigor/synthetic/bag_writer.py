@@ -29,10 +29,11 @@ import cv2
 import numpy as np
 
 from rigor.core.rig import RigCalibration
-from rigor.errors import ConfigError, OutputDirError
+from rigor.errors import ConfigError
 from rigor.geometry.fisheye import unproject
 from rigor.geometry.poses import invert_pose
 from rigor.io.calib import write_imu_chain, write_kalibr
+from rigor.io.images import encode_jpeg
 from rigor.io.ply import write_ply
 from rigor.io.tum import Trajectory, write_tum
 from rigor.synthetic.capture_writer import check_out_dir, plan_capture
@@ -61,23 +62,16 @@ def fisheye_rays(calib: RigCalibration, cam: str) -> tuple[np.ndarray, np.ndarra
 
 def render_fisheye(renderer: Renderer, T_world_cam: np.ndarray, rays: np.ndarray, ok: np.ndarray,
                    size: tuple[int, int], mask: np.ndarray | None, time_s: float) -> np.ndarray:
-    """BGR image (h, w, 3) uint8 of one fisheye at pose ``T_world_cam``."""
+    """RGB image (h, w, 3) uint8 of one fisheye at pose ``T_world_cam``."""
     w, h = size
     img = np.zeros((w * h, 3), np.uint8)
     d = rotate_dirs(rays[ok], T_world_cam[:3, :3])
     _, rgb, _ = renderer.cast(np.broadcast_to(T_world_cam[:3, 3], d.shape), d, time_s)
     img[ok] = rgb
-    img = img.reshape(h, w, 3)[..., ::-1].copy()
+    img = img.reshape(h, w, 3)
     if mask is not None:
         img[mask == 255] = DEVICE_GREY
     return img
-
-
-def _jpeg(img: np.ndarray, quality: int) -> np.ndarray:
-    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-    if not ok:
-        raise OutputDirError("could not encode a JPEG image")
-    return buf.ravel()
 
 
 def synthesize_bag(out_dir: str | Path, calib: RigCalibration, *, masks: tuple = (None, None), world: str = "loop",
@@ -85,10 +79,11 @@ def synthesize_bag(out_dir: str | Path, calib: RigCalibration, *, masks: tuple =
                    trajectory_tum: str | Path | None = None, floorplan: str | Path | None = None,
                    floorplan_resolution_m: float = 0.01, seed: int = 0, tilt_max_deg: float = 15.0,
                    scale: float = 1.0, storage: str = "sqlite3", jpeg_quality: int = 90,
-                   gt_vis_width: int = 256) -> Path:
+                   gt_vis_width: int = 256, gt_spacing_m: float = 0.015) -> Path:
     """Write ``out_dir`` (module docstring); returns it. ``duration_s`` None = the loop world's 120
     panoramas at 3 Hz or the whole TUM walk; ``scale`` shrinks the images and the calibration written beside
-    the bag; ``masks`` (h, w) uint8 at the calibration's full resolution, 255 = not image."""
+    the bag; ``gt_vis_width`` and ``gt_spacing_m`` set the GT cloud's visibility rays and sample spacing (tests
+    coarsen them); ``masks`` (h, w) uint8 at the calibration's full resolution, 255 = not image."""
     out = Path(out_dir)
     check_out_dir(out)
     if storage not in ("sqlite3", "mcap"):
@@ -122,7 +117,7 @@ def synthesize_bag(out_dir: str | Path, calib: RigCalibration, *, masks: tuple =
         seen = SeenVoxels()
         for T in T_cam0[:: max(1, int(round(cam_rate_hz / 3.0)))]:
             seen.add_pano(renderer, T, gt_vis_width)
-        pts, cols = gt_cloud(renderer, seen, seed=seed)
+        pts, cols = gt_cloud(renderer, seen, spacing_m=gt_spacing_m, seed=seed)
         write_ply(tmp / "gt/cloud.ply", pts, cols)
         params["synth"] = {"format": "rosbag", "world": world, "cam_rate_hz": cam_rate_hz, "imu_rate_hz": imu_rate_hz,
                            "scale": scale, "seed": int(seed), "tilt_max_deg": tilt_max_deg,
@@ -193,7 +188,7 @@ def _write_bag(path: Path, calib: RigCalibration, masks, renderer, motion, t_cam
                 cam = getattr(calib, name)
                 img = render_fisheye(renderer, T, *rays[name], cam.lens.size, masks[name == "cam1"], float(t))
                 hd, ns = header(t + lag, name)
-                msg = CompressedImage(header=hd, format="jpeg", data=_jpeg(img, quality))
+                msg = CompressedImage(header=hd, format="jpeg", data=encode_jpeg(img, quality))
                 w.write(conn, ns, ts.serialize_cdr(msg, CompressedImage.__msgtype__))
         for k in range(k, len(t_imu)):
             w.write(ci, *imu_msg(k))

@@ -49,7 +49,7 @@ def _stitched_vs_direct(renderer, rig_images: RigCalibration, rig_stitch: RigCal
     maps = build_maps(rig_stitch, StitchConfig(width_px=128))
     eq = stitch(maps, *imgs).astype(np.float32)
     direct, _, _ = renderer.render_equirect(T_world_S, 128, 64, 0.0)
-    return float(np.abs(eq - direct[..., ::-1])[maps.coverage].mean())
+    return float(np.abs(eq - direct)[maps.coverage].mean())
 
 
 def test_stitch_agrees_with_the_direct_equirect(world):

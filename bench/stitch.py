@@ -1,0 +1,98 @@
+"""Benchmark: stitching one panorama from a bag frame on one core (issue 10, Show).
+
+Per panorama: JPEG decode of both fisheye images, the stitch (two ``cv2.remap`` with the fixed-point maps
+built once per calibration + the inverse-distance blend), and the levelling (one equirect-to-equirect remap
+whose map is computed per frame, since the rotation changes every frame); against the plain ``cv2.remap``
+of the same two maps, in the same run. The fisheye images are ray-cast once from the loop world through the
+calibration (``rigor.synthetic.bag_writer.render_fisheye``) and JPEG-encoded at quality 90.
+``cv2.setNumThreads(1)`` and numpy on one thread: one core.
+
+Usage: ``OPENBLAS_NUM_THREADS=1 python bench/stitch.py --calib CAMCHAIN [--scale 1] [--width W] [--runs 20]``
+(W default: the size rule, 2944 for the 1472-wide Hilti cameras).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import machine, median_ms  # noqa: E402
+from rigor.config.capture_in import StitchConfig  # noqa: E402
+from rigor.geometry.so3 import rot_x, rot_z  # noqa: E402
+from rigor.io.calib import read_kalibr  # noqa: E402
+from rigor.io.images import encode_jpeg  # noqa: E402
+from rigor.method.level import levelling_rotation, rotate_equirect  # noqa: E402
+from rigor.method.stitch import R_S_CAM0, build_maps, equirect_size, remap_pair, stitch  # noqa: E402
+
+
+def fisheye_jpegs(calib, masks) -> list[bytes]:
+    from rigor.synthetic.bag_writer import fisheye_rays, render_fisheye
+    from rigor.synthetic.loopworld import loop_world_params
+    from rigor.synthetic.raycast import Renderer
+    from rigor.synthetic.trajectories import loop_walk
+    from rigor.synthetic.worlds import world_from_params
+
+    params = loop_world_params(60, 3.0, 0, 0)
+    renderer = Renderer(world_from_params(params))
+    T_world_S = loop_walk(params, 60, 3.0).T_world_pano[5]
+    T0 = T_world_S.copy()
+    T0[:3, :3] = T_world_S[:3, :3] @ R_S_CAM0
+    T1 = T0 @ np.linalg.inv(calib.T_cam1_cam0)
+    out = []
+    for name, T, m in (("cam0", T0, masks[0]), ("cam1", T1, masks[1])):
+        img = render_fisheye(renderer, T, *fisheye_rays(calib, name), getattr(calib, name).lens.size, m, 0.0)
+        out.append(encode_jpeg(img, 90).tobytes())
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calib", required=True, help="Kalibr camchain (mask_cam0/1.png beside it are used)")
+    ap.add_argument("--scale", type=float, default=1.0, help="image scale of the cameras (default 1)")
+    ap.add_argument("--width", type=int, default=None, help="equirect width (default: the size rule)")
+    ap.add_argument("--runs", type=int, default=20)
+    args = ap.parse_args()
+    cv2.setNumThreads(1)
+    calib = read_kalibr(args.calib)
+    masks = [cv2.imread(str(Path(args.calib).parent / f"mask_cam{i}.png"), cv2.IMREAD_GRAYSCALE) for i in (0, 1)]
+    if args.scale != 1:
+        calib = calib.scaled(args.scale)
+        masks = [None if m is None else cv2.resize(m, c.lens.size, interpolation=cv2.INTER_NEAREST)
+                 for m, c in zip(masks, (calib.cam0, calib.cam1))]
+    cfg = StitchConfig(width_px=args.width)
+    t0 = time.perf_counter()
+    maps = build_maps(calib, cfg, tuple(masks))
+    t_maps = time.perf_counter() - t0
+    jpegs = fisheye_jpegs(calib, masks)
+    imgs = [cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_COLOR) for j in jpegs]
+    R_P_cam0 = levelling_rotation(rot_x(np.radians(9.0)) @ rot_z(np.radians(-6.0)) @ np.array([0.0, 1.0, 0.0]))
+    R_S_P = R_S_CAM0 @ R_P_cam0.T
+    eq = stitch(maps, *imgs)
+
+    def decode():
+        return [cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_COLOR) for j in jpegs]
+
+    def full():
+        a, b = decode()
+        return rotate_equirect(stitch(maps, a, b), R_S_P)
+
+    rows = {"decode both JPEGs": median_ms(decode, args.runs),
+            "stitch (2 remaps + blend)": median_ms(lambda: stitch(maps, *imgs), args.runs),
+            "level (map + remap)": median_ms(lambda: rotate_equirect(eq, R_S_P), args.runs),
+            "total per panorama": median_ms(full, args.runs),
+            "plain cv2.remap x2, same maps": median_ms(lambda: remap_pair(maps, *imgs), args.runs)}
+    W, H = equirect_size(calib, cfg)
+    print(f"# {machine()}\n# cameras {calib.cam0.lens.size}, equirect {W}x{H}, one core (cv2 threads 1), "
+          f"maps built once in {t_maps:.2f} s, median of {args.runs}")
+    for k, v in rows.items():
+        print(f"{k:32s} {v:8.1f} ms")
+
+
+if __name__ == "__main__":
+    main()
