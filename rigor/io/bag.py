@@ -179,13 +179,12 @@ def read_pairs(index: BagIndex, cfg: BagConfig, sel: Selection, frames: list[int
     """``(frame, cam0 JPEG bytes, cam1 JPEG bytes)`` for the selected ``frames`` (positions in ``sel``),
     streamed from the smallest log-time range that holds them (a message whose bytes differ from the index is
     refused: the bag changed)."""
-    want = {}
-    for f in frames:
-        want[("cam0", int(sel.cam0[f]))] = f
-        want[("cam1", int(sel.cam1[f]))] = f
+    want: dict[tuple[str, int], list[int]] = {}
+    for f in frames:  # two frames may share a cam1 message
+        want.setdefault(("cam0", int(sel.cam0[f])), []).append(f)
+        want.setdefault(("cam1", int(sel.cam1[f])), []).append(f)
     logs = [index.cam0.log_ns[sel.cam0[f]] for f in frames] + [index.cam1.log_ns[sel.cam1[f]] for f in frames]
-    by_log = {("cam0", int(index.cam0.log_ns[i])): i for (r, i) in want if r == "cam0"}
-    by_log.update({("cam1", int(index.cam1.log_ns[i])): i for (r, i) in want if r == "cam1"})
+    by_log = {(r, int((index.cam0 if r == "cam0" else index.cam1).log_ns[i])): i for (r, i) in want}
     got: dict[int, dict[str, bytes]] = {f: {} for f in frames}
     reader = _open(index.path)
     try:
@@ -200,8 +199,9 @@ def read_pairs(index: BagIndex, cfg: BagConfig, sel: Selection, frames: list[int
             stream = index.cam0 if role == "cam0" else index.cam1
             if hashlib.sha256(raw).hexdigest() != stream.digests[i]:
                 continue  # another message with the same log time
-            msg = reader.deserialize(raw, conn.msgtype)
-            got[want[(role, i)]][role] = bytes(msg.data)
+            data = bytes(reader.deserialize(raw, conn.msgtype).data)
+            for f in want[(role, i)]:
+                got[f][role] = data
     finally:
         reader.close()
     for f in frames:
