@@ -127,21 +127,36 @@ def level_rotations(g_imu: np.ndarray, R_cam0_imu: np.ndarray) -> np.ndarray:
 
 def rotate_equirect(img: np.ndarray, R_src_dst: np.ndarray) -> np.ndarray:
     """Resample an equirect (H, W, ...) from frame src into frame dst: pixel direction d_dst is looked up at
-    ``R_src_dst d_dst`` (bilinear, longitude wrapped). Returns the same shape and dtype."""
+    ``R_src_dst d_dst`` (bilinear, longitude wrapped, rows clamped at the poles). Returns the same shape and
+    dtype. The map changes with every rotation, so it is computed here, in float32 and in place (the
+    per-frame cost of levelling)."""
     H, W = img.shape[:2]
-    d = _dirs32(W, H) @ np.asarray(R_src_dst, dtype=np.float32).T
-    lon = np.arctan2(d[..., 0], d[..., 2])
-    lat = np.arcsin(np.clip(d[..., 1], -1.0, 1.0))
-    mx = (lon + np.float32(np.pi)) * np.float32(W / (2 * np.pi)) - np.float32(0.5)
-    my = np.clip((lat + np.float32(np.pi / 2)) * np.float32(H / np.pi) - np.float32(0.5), 0, H - 1)
-    return cv2.remap(img, mx, my.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    X, Y, Z = _dirs32(W, H)
+    R = np.asarray(R_src_dst, dtype=np.float32)
+    x, y, z = (np.multiply(X, R[k, 0]) for k in range(3))
+    for row, out in enumerate((x, y, z)):
+        out += Y * R[row, 1]
+        out += Z * R[row, 2]
+    mx = np.arctan2(x, z, out=x)
+    mx += np.float32(np.pi)
+    mx *= np.float32(W / (2 * np.pi))
+    mx -= np.float32(0.5)
+    np.clip(y, -1.0, 1.0, out=y)
+    my = np.arcsin(y, out=y)
+    my += np.float32(np.pi / 2)
+    my *= np.float32(H / np.pi)
+    my -= np.float32(0.5)
+    np.clip(my, 0, H - 1, out=my)
+    return cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
-_DIRS: dict[tuple[int, int], np.ndarray] = {}
+_DIRS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-def _dirs32(width: int, height: int) -> np.ndarray:
+def _dirs32(width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The panorama frame's pixel directions as three contiguous (H, W) float32 arrays (cached, one size)."""
     if (width, height) not in _DIRS:
         _DIRS.clear()
-        _DIRS[(width, height)] = equirect_dirs(width, height).astype(np.float32)
+        d = equirect_dirs(width, height).astype(np.float32)
+        _DIRS[(width, height)] = tuple(np.ascontiguousarray(d[..., k]) for k in range(3))
     return _DIRS[(width, height)]
