@@ -142,54 +142,65 @@ def _write_calib(folder: Path, calib: RigCalibration, masks: tuple) -> None:
             cv2.imwrite(str(folder / name), m)
 
 
+class _Messages:
+    """CDR-serialized ``sensor_msgs`` messages (ROS 2 Humble types) with header stamp = log time."""
+
+    def __init__(self) -> None:
+        from rosbags.typesys import Stores, get_typestore
+
+        self.ts = get_typestore(Stores.ROS2_HUMBLE)
+        self.T = self.ts.types
+        self.image_type = self.T["sensor_msgs/msg/CompressedImage"].__msgtype__
+        self.imu_type = self.T["sensor_msgs/msg/Imu"].__msgtype__
+
+    def _header(self, t: float, frame: str):
+        ns = int(round(t * 1e9))
+        Time = self.T["builtin_interfaces/msg/Time"]
+        return self.T["std_msgs/msg/Header"](stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                                             frame_id=frame), ns
+
+    def image(self, t: float, frame: str, jpeg: np.ndarray) -> tuple[int, bytes]:
+        hd, ns = self._header(t, frame)
+        msg = self.T["sensor_msgs/msg/CompressedImage"](header=hd, format="jpeg", data=jpeg)
+        return ns, self.ts.serialize_cdr(msg, self.image_type)
+
+    def imu(self, t: float, acc: np.ndarray, gyr: np.ndarray) -> tuple[int, bytes]:
+        hd, ns = self._header(t, "imu")
+        V, z9 = self.T["geometry_msgs/msg/Vector3"], np.zeros(9)
+        msg = self.T["sensor_msgs/msg/Imu"](
+            header=hd, orientation=self.T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+            orientation_covariance=np.r_[-1.0, z9[1:]],  # -1: no orientation estimate (a raw IMU)
+            angular_velocity=V(x=gyr[0], y=gyr[1], z=gyr[2]), angular_velocity_covariance=z9,
+            linear_acceleration=V(x=acc[0], y=acc[1], z=acc[2]), linear_acceleration_covariance=z9)
+        return ns, self.ts.serialize_cdr(msg, self.imu_type)
+
+
 def _write_bag(path: Path, calib: RigCalibration, masks, renderer, motion, t_cam, imu_rate_hz, storage,
                quality, seed) -> np.ndarray:
     """Write the bag; returns T_world_cam0 (N, 4, 4) at the exposure of every frame."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
 
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    CompressedImage, Imu = ts.types["sensor_msgs/msg/CompressedImage"], ts.types["sensor_msgs/msg/Imu"]
-    Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
-    Vector3, Quaternion = ts.types["geometry_msgs/msg/Vector3"], ts.types["geometry_msgs/msg/Quaternion"]
-    shift0, shift1 = calib.cam0.timeshift_cam_imu_s, calib.cam1.timeshift_cam_imu_s
-    T_cam0 = motion.T_world_cam0(t_cam + shift0)
-    T_cam1_cam0 = calib.T_cam1_cam0
+    msgs = _Messages()
+    shift1 = calib.cam1.timeshift_cam_imu_s
+    T_cam0 = motion.T_world_cam0(t_cam + calib.cam0.timeshift_cam_imu_s)
+    T_cam0_cam1 = invert_pose(calib.T_cam1_cam0)
     rays = {c: fisheye_rays(calib, c) for c in ("cam0", "cam1")}
     t_imu = np.arange(t_cam[0] - IMU_LEAD_S, t_cam[-1] + 0.05, 1.0 / imu_rate_hz)
     acc, gyr = synthesize_imu(motion, calib.cam0.T_cam_imu, t_imu, calib.imu, seed)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    zero9 = np.zeros(9)
-
-    def header(t: float, frame: str):
-        ns = int(round(t * 1e9))
-        return Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000), frame_id=frame), ns
-
-    def imu_msg(k: int) -> tuple[int, bytes]:
-        hd, ns = header(t_imu[k], "imu")
-        msg = Imu(header=hd, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
-                  orientation_covariance=np.r_[-1.0, zero9[1:]],
-                  angular_velocity=Vector3(x=gyr[k, 0], y=gyr[k, 1], z=gyr[k, 2]), angular_velocity_covariance=zero9,
-                  linear_acceleration=Vector3(x=acc[k, 0], y=acc[k, 1], z=acc[k, 2]),
-                  linear_acceleration_covariance=zero9)
-        return ns, ts.serialize_cdr(msg, Imu.__msgtype__)
-
     with Writer(path, version=9, storage_plugin=plugin) as w:
-        c0 = w.add_connection(TOPICS[0], CompressedImage.__msgtype__, typestore=ts)
-        c1 = w.add_connection(TOPICS[1], CompressedImage.__msgtype__, typestore=ts)
-        ci = w.add_connection(TOPICS[2], Imu.__msgtype__, typestore=ts)
+        conns = [w.add_connection(TOPICS[0], msgs.image_type, typestore=msgs.ts),
+                 w.add_connection(TOPICS[1], msgs.image_type, typestore=msgs.ts)]
+        ci = w.add_connection(TOPICS[2], msgs.imu_type, typestore=msgs.ts)
         k = 0
         for i, t in enumerate(t_cam):
             while k < len(t_imu) and t_imu[k] <= t:
-                w.write(ci, *imu_msg(k))
+                w.write(ci, *msgs.imu(t_imu[k], acc[k], gyr[k]))
                 k += 1
-            T1 = motion.T_world_cam0(np.array([t + shift1]))[0] @ invert_pose(T_cam1_cam0)
-            for conn, name, T, lag in ((c0, "cam0", T_cam0[i], 0.0), (c1, "cam1", T1, CAM1_LAG_S)):
-                cam = getattr(calib, name)
-                img = render_fisheye(renderer, T, *rays[name], cam.lens.size, masks[name == "cam1"], float(t))
-                hd, ns = header(t + lag, name)
-                msg = CompressedImage(header=hd, format="jpeg", data=encode_jpeg(img, quality))
-                w.write(conn, ns, ts.serialize_cdr(msg, CompressedImage.__msgtype__))
+            T1 = motion.T_world_cam0(np.array([t + shift1]))[0] @ T_cam0_cam1
+            for c, (name, T, lag) in enumerate((("cam0", T_cam0[i], 0.0), ("cam1", T1, CAM1_LAG_S))):
+                img = render_fisheye(renderer, T, *rays[name], getattr(calib, name).lens.size, masks[c], float(t))
+                w.write(conns[c], *msgs.image(t + lag, name, encode_jpeg(img, quality)))
         for k in range(k, len(t_imu)):
-            w.write(ci, *imu_msg(k))
+            w.write(ci, *msgs.imu(t_imu[k], acc[k], gyr[k]))
     return T_cam0
