@@ -36,15 +36,20 @@ def synthetic_bag(bag_dir: Path) -> bool:
     return (Path(bag_dir).parent / "gt/world.json").is_file()
 
 
+def require_calib(args, bag_dir: Path) -> None:
+    """A bag cannot be stitched without its calibration: say so before anything is written."""
+    if args.calib is None:
+        raise CaptureError(f"{bag_dir}: a ROS 2 bag needs --calib kalibr_imucam_chain.yaml (the rig's Kalibr "
+                           "camchain) to be stitched")
+
+
 def stitch_from_args(args, bag_dir: Path, cfg, store_url: str, out_capture: Path, progress=None):
     """Read the calibration and masks of ``args``, stitch the bag into ``out_capture``; returns the Capture."""
     from rigor.io.calib import read_kalibr
     from rigor.io.store import ArtifactStore
     from rigor.pipeline.units_stitch import load_masks, stitch_bag
 
-    if args.calib is None:
-        raise CaptureError(f"{bag_dir}: a ROS 2 bag needs --calib kalibr_imucam_chain.yaml (the rig's Kalibr "
-                           "camchain) to be stitched")
+    require_calib(args, bag_dir)
     calib = read_kalibr(args.calib)
     masks = load_masks(calib, mask_paths(args))
     return stitch_bag(bag_dir, calib, args.calib, masks, cfg, ArtifactStore(store_url), out_capture, progress)

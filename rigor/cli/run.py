@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rigor.cli.bag_options import add_bag_args, bag_overrides, stitch_from_args, synthetic_bag
+from rigor.cli.bag_options import add_bag_args, bag_overrides, require_calib, stitch_from_args, synthetic_bag
 from rigor.cli.options import add_config_args, config_from_args, progress_printer
 from rigor.errors import ConfigError
 from rigor.io.bag import is_bag_dir
@@ -42,6 +42,7 @@ def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_
 def run(args) -> int:
     path = Path(args.capture)
     if is_bag_dir(path):
+        require_calib(args, path)
         args.set = list(args.set) + bag_overrides(args)
         cfg = config_from_args(args, synthetic_bag(path))
         store = args.store or str((Path(args.out) / "artifacts").resolve())

@@ -41,7 +41,7 @@ def test_bag_errors_are_one_line(synth_bag, tmp_path, capsys):
     assert len(err) == 3 and all(line.startswith("rigor: error:") for line in err)
     assert "needs --calib kalibr_imucam_chain.yaml" in err[0] and bag in err[0]
     assert "--format rosbag needs --calib" in err[1] and "are for ROS 2 bag folders" in err[2]
-    assert not (tmp_path / "r" / "capture").exists()
+    assert not (tmp_path / "r").exists()  # nothing written
 
 
 def test_stitch_writes_a_capture(synth_bag, tmp_path, capsys):
