@@ -5,11 +5,12 @@ A ROS 2 bag folder (``metadata.yaml``) is a capture too: it is first stitched an
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 from rigor.cli.bag_options import add_bag_args, bag_overrides, require_calib, stitch_from_args, synthetic_bag
 from rigor.cli.options import add_config_args, config_from_args, progress_printer
-from rigor.errors import ConfigError
+from rigor.errors import ConfigError, RigorError
 from rigor.io.bag import is_bag_dir
 from rigor.io.readers import open_capture
 
@@ -47,8 +48,14 @@ def run(args) -> int:
         cfg = config_from_args(args, synthetic_bag(path))
         store = args.store or str((Path(args.out) / "artifacts").resolve())
         stitched = Path(args.out) / STITCHED_DIR
+        fresh = not Path(args.out).exists()
         Path(args.out).mkdir(parents=True, exist_ok=True)
-        stitch_from_args(args, path, cfg, store, stitched, progress_printer())
+        try:
+            stitch_from_args(args, path, cfg, store, stitched, progress_printer())
+        except RigorError:
+            if fresh:  # bad input: leave nothing behind (an interrupted stitch keeps its chunks to resume)
+                shutil.rmtree(args.out, ignore_errors=True)
+            raise
         capture = str(stitched)
     else:
         if args.calib is not None or args.device_mask or args.rate_hz is not None:
