@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,27 @@ def test_undecodable_images_are_counted(tmp_path):
         _stitch(b, tmp_path)
     loose = load_config("paper", None, {"stitch.width_px": 64, "bag.max_bad_fraction": 0.2})
     assert _stitch(b, tmp_path, cfg=loose).n_panoramas == 5
+
+
+HILTI = Path(__file__).resolve().parents[3] / "shared/data/hilti/calibration"
+
+
+@pytest.mark.skipif(not HILTI.is_dir(), reason="shared Hilti data not found beside the checkout")
+def test_the_hilti_rig_at_a_twentieth_with_its_masks(tmp_path):
+    import cv2
+
+    from rigor.io.calib import read_kalibr
+    from rigor.method.stitch import build_maps
+
+    rig = read_kalibr(HILTI / "kalibr_imucam_chain.yaml")
+    masks = tuple(cv2.imread(str(HILTI / f"mask_cam{i}.png"), cv2.IMREAD_GRAYSCALE) for i in (0, 1))
+    out = tiny_bag(tmp_path / "h", rig, masks=masks, scale=0.05)
+    small = read_kalibr(out / "calib/kalibr_imucam_chain.yaml")
+    assert small.cam0.lens.size == (74, 72) and small.imu == rig.imu
+    small_masks = tuple(cv2.imread(str(out / f"calib/mask_cam{i}.png"), cv2.IMREAD_GRAYSCALE) for i in (0, 1))
+    cap = units.stitch_bag(out / "rosbag", small, out / "calib/kalibr_imucam_chain.yaml", small_masks, CFG,
+                           ArtifactStore(str(tmp_path / "s")), tmp_path / "cap")
+    assert cap.n_panoramas >= 7
+    assert build_maps(small, CFG.stitch, small_masks).coverage.mean() > 0.97
+    gt = read_tum(tmp_path / "cap/gt/trajectory.tum")
+    assert np.all(gt.poses[:, :3, 1] @ np.array([0.0, 0.0, -1.0]) > np.cos(np.radians(5.0)))
