@@ -128,3 +128,21 @@ def encode_png(rgb: np.ndarray) -> bytes:
     if not ok:
         raise ValueError("cannot encode the image as PNG")
     return buf.tobytes()
+
+
+def decode_image_bytes(data: bytes) -> np.ndarray | None:
+    """A compressed image message's payload (JPEG, PNG) -> (H, W, 3) RGB uint8, None when it does not decode."""
+    try:
+        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    except cv2.error:
+        return None
+    return None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def encode_jpeg(rgb: np.ndarray, quality: int = 90) -> np.ndarray:
+    """(H, W, 3) RGB uint8 -> JPEG bytes as a (N,) uint8 array (a CompressedImage payload)."""
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError("could not encode a JPEG image")
+    return buf.ravel()
