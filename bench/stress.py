@@ -231,17 +231,26 @@ def choose_presets(args) -> list[str]:
     return kept
 
 
-def merge_suites(suites: list[Path], presets: list[str]) -> tuple[list[dict], str]:
-    """One table from several suite folders: each row of their stress.json, its loop truth recomputed from
-    the run's loops.csv (so newer truth columns count), then ``summary_lines``."""
+def merge_suites(sources: list[Path], presets: list[str]) -> tuple[list[dict], str]:
+    """One table from several suites: each source is a suite folder (its stress.json) or a stress JSON file
+    of one (its run dirs beside it). Rows of the same walk are merged in the order given (a later source's
+    columns win: a rerun of one preset updates that preset only); the loop truth of every preset is re-read
+    from the run's loops.csv (so newer truth columns count). Returns the rows and the markdown with
+    ``summary_lines``."""
+    by_walk: dict[str, dict] = {}
+    for src in sources:
+        suite, doc = (src, src / "stress.json") if src.is_dir() else (src.parent, src)
+        for r in json.loads(doc.read_text())["rows"]:
+            row = by_walk.setdefault(r["walk"], {})
+            row.update({k: v for k, v in r.items() if v is not None or k not in row})
+            row["_suite"] = str(suite)
     rows = []
-    for suite in suites:
-        for r in json.loads((suite / "stress.json").read_text())["rows"]:
-            run_dir = next((suite / "runs").glob(f"{r['walk']}@*"), None)
-            for p in presets:
-                if run_dir is not None and f"ate_m:{p}" in r:
-                    r[f"true_false:{p}"] = loop_truth(run_dir / p)
-            rows.append(r)
+    for row in by_walk.values():
+        run_dir = next((Path(row.pop("_suite")) / "runs").glob(f"{row['walk']}@*"), None)
+        for p in presets:
+            if run_dir is not None and f"ate_m:{p}" in row:
+                row[f"true_false:{p}"] = loop_truth(run_dir / p)
+        rows.append(row)
     return rows, markdown(rows, presets) + "\n\n" + "\n".join(summary_lines(rows, presets))
 
 
@@ -274,7 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--flow", action="store_true", help="run through the Prefect flow (default: direct)")
     ap.add_argument("--plan-only", action="store_true", help="only plan the walks and print their sizes")
     ap.add_argument("--merge", type=Path, nargs="+", default=None,
-                    help="instead of running: one table from these suite folders' stress.json and run dirs")
+                    help="instead of running: one table from these suite folders or stress JSON files (rows of one walk "
+                         "merged in order, later columns win)")
     args = ap.parse_args(argv)
     if args.merge:
         rows, text = merge_suites(args.merge, choose_presets(args))
