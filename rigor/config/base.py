@@ -9,10 +9,30 @@ from pydantic import BaseModel, ConfigDict, model_validator
 from pydantic_core import PydanticCustomError
 
 
+# ``json_schema_extra`` marker of a field that cannot change any output (e.g. a simulated latency): it is
+# left out of :func:`key_dump`, so it never changes a cache key or a backend identity.
+NOT_IN_KEY = {"in_cache_key": False}
+
+
 class Section(BaseModel):
     """Base of all config sections (pydantic v2, ``extra="forbid"``, ``frozen=True``)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def key_dump(section: BaseModel) -> dict:
+    """``section.model_dump(mode="json")`` without the fields marked :data:`NOT_IN_KEY` (at any depth): what
+    a cache key or a backend identity may see of a config section."""
+    doc = section.model_dump(mode="json")
+    for name, info in type(section).model_fields.items():
+        extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
+        if extra.get("in_cache_key") is False:
+            doc.pop(name, None)
+            continue
+        value = getattr(section, name)
+        if isinstance(value, BaseModel):
+            doc[name] = key_dump(value)
+    return doc
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
-from rigor.config.base import Ordered, Section, ordered_fields
+from rigor.config.base import NOT_IN_KEY, Ordered, Section, ordered_fields
 
 # Preset values that differ from the "default" (paper-like) values given as the field defaults below.
 _GENTLE: dict[str, Any] = {
@@ -41,6 +41,12 @@ class SimulatorConfig(Section):
     process_height_px: int = Field(336, ge=8, description="height of the predicted maps")
     metric: bool = Field(True, description="false gives every block an arbitrary scale")
     seed: int = Field(0, description="seed of the error model (combined with block content)")
+    latency_s_per_view: float = Field(
+        0.0, ge=0, json_schema_extra=NOT_IN_KEY,
+        description="least wall time of a prediction per view, seconds: the simulation's own work counts "
+        "toward it, the rest is slept (no CPU); a timed stand-in for a GPU (about 0.025 for DA3-Large on an "
+        "H100 at 504x336). It cannot change a prediction, so it is left out of every cache key and of the "
+        "backend identity (0 = off)")
 
     # --- depth -------------------------------------------------------------------------------------
     depth_noise_sigma_log: float = Field(

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from types import ModuleType
 
 from rigor.config import RigorConfig
-from rigor.config.base import Section
+from rigor.config.base import Section, key_dump
 from rigor.errors import RigorError
 from rigor.io.store import make_key
 
@@ -99,7 +99,8 @@ def unit_key(name: str, stage: StageDecl | ModuleType, cfg: RigorConfig, backend
     Args:
         name: the stage name the key is made for (``make_key``'s ``stage``).
         stage: the stage's module (``VERSION``, ``CONFIG_SECTIONS``) or its :class:`StageDecl`.
-        cfg: the run's effective config; each declared section enters as ``{section: section JSON}``.
+        cfg: the run's effective config; each declared section enters as ``{section: section JSON}``
+            (:func:`~rigor.config.base.key_dump`: fields that cannot change an output left out).
         backend: the backend identity the unit runs (kind, weight sha256, ...) or None.
         inputs: content keys of the unit's inputs, in their meaningful order.
         extra: more key parts next to the sections (e.g. a loop job's view ranges); a name may not repeat
@@ -108,7 +109,7 @@ def unit_key(name: str, stage: StageDecl | ModuleType, cfg: RigorConfig, backend
         64 hex characters (see :func:`rigor.io.store.make_key`).
     """
     decl = StageDecl.of(stage)
-    config = {s: _section(cfg, s, decl).model_dump(mode="json") for s in decl.sections}
+    config = {s: key_dump(_section(cfg, s, decl)) for s in decl.sections}
     clash = set(config) & set(extra or {})
     if clash:
         raise RigorError(f"unit key of {name!r}: extra key parts {sorted(clash)} repeat config sections; rename them")

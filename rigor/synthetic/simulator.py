@@ -14,11 +14,13 @@ only resized into ``images``; it does not influence the prediction.
 from __future__ import annotations
 
 import logging
+import time
 from typing import Sequence
 
 import cv2
 import numpy as np
 
+from rigor.config.base import key_dump
 from rigor.config.simulator import SimulatorConfig
 from rigor.config.stages import RenderConfig
 from rigor.core.prediction import BlockPrediction, ViewInput
@@ -56,12 +58,21 @@ class SimulatedPredictor:
     @property
     def identity(self) -> dict:
         return {"kind": "simulated", "simulated": True, "note": "predictions simulated from ground truth",
-                "notice": NOTICE, "config": self.cfg.model_dump(mode="json")}
+                "notice": NOTICE, "config": key_dump(self.cfg)}
 
     def predict(self, views: Sequence[ViewInput]) -> BlockPrediction:
-        """Simulate one block (one run of views) or a joint prediction of several runs."""
+        """Simulate one block (one run of views) or a joint prediction of several runs; with
+        ``latency_s_per_view`` > 0 the call takes at least that many seconds per view (the rest slept)."""
         if len(views) == 0:
             raise BackendError("the simulated predictor got an empty list of views")
+        t0 = time.perf_counter()
+        pred = self._simulate(views)
+        rest = self.cfg.latency_s_per_view * len(views) - (time.perf_counter() - t0)
+        if rest > 0:
+            time.sleep(rest)  # a timed stand-in for a GPU: wall time without CPU
+        return pred
+
+    def _simulate(self, views: Sequence[ViewInput]) -> BlockPrediction:
         cfg, w, h = self.cfg, self.cfg.process_width_px, self.cfg.process_height_px
         ids = [N_VIEWS * int(v.pano_index) + int(v.view_index) for v in views]
         panos = np.array([v.pano_index for v in views])
