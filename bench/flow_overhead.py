@@ -4,7 +4,7 @@ On the demo capture (``rigor demo``'s default: loop world, 120 panoramas, 1024x5
 into ``--cache`` unless ``--capture`` is given) with the demo's config (preset fast, simulated predictor
 seeded 0, oracle masker), in one process:
 
-(a) direct: ``prepare_run`` + ``run_recipe`` with the serial mapper, fresh output directory and store;
+(a) direct: ``prepare_run`` + ``run_recipe`` on its thread pool, fresh output directory and store;
 (b) flow: ``flows.reconstruct.reconstruct_sequence`` in embedded mode, fresh output directory and store.
 
 Both compute every unit. The embedded Prefect server is started (and timed) before (b), so (b) is the flow's
@@ -83,10 +83,9 @@ def warm_imports() -> None:
 
 def run_direct(capture: Path, out: Path, cfg) -> dict:
     from rigor.pipeline.prepare import prepare_run
-    from rigor.pipeline.run import run_recipe, serial_mapper
+    from rigor.pipeline.run import run_recipe
 
-    ctx = prepare_run(capture, out, cfg)
-    return run_recipe(ctx, serial_mapper(ctx))
+    return run_recipe(prepare_run(capture, out, cfg))
 
 
 def run_flow(capture: Path, out: Path, cfg) -> dict:

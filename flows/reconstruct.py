@@ -4,7 +4,7 @@ so Prefect's own result cache is not used for artifacts (NO_CACHE; results are s
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 from flows.settings import configure_prefect
@@ -20,7 +20,7 @@ from rigor.errors import RigorError  # noqa: E402
 from rigor.pipeline.prepare import prepare_run  # noqa: E402
 from rigor.pipeline.run import run_recipe  # noqa: E402
 
-WORKERS = int(os.environ.get("RIGOR_WORKERS", "2"))
+WORKERS = int(os.environ.get("RIGOR_WORKERS", "2"))  # CPU units at once; the task runner adds the device lane
 
 
 def _retry_unless_user_error(task, task_run, state) -> bool:
@@ -34,18 +34,21 @@ def _retry_unless_user_error(task, task_run, state) -> bool:
     return False
 
 
-def prefect_mapper(ctx):
-    def run(stage: str, fn, arg_list: list[tuple]) -> list:
-        t = task(fn, name=stage, cache_policy=NO_CACHE, persist_result=False, retries=2,
-                 retry_delay_seconds=1, retry_condition_fn=_retry_unless_user_error)
-        futures = [t.submit(*args) for args in arg_list]
-        out = []
-        for i, f in enumerate(futures):
-            out.append(f.result())
-            if ctx.progress:
-                ctx.progress(stage, i + 1, len(futures))
-        return out
-    return run
+def prefect_launcher(stage: str, fn, args: tuple) -> Future:
+    """The scheduler's launcher (rigor/pipeline/schedule.py): one Prefect task run per unit, started now (the
+    scheduler calls it from the flow's thread once the unit's inputs exist); its result as a plain Future."""
+    t = task(fn, name=stage, cache_policy=NO_CACHE, persist_result=False, retries=2,
+             retry_delay_seconds=1, retry_condition_fn=_retry_unless_user_error)
+    out: Future = Future()
+
+    def done(pf) -> None:
+        try:
+            out.set_result(pf.result())
+        except BaseException as exc:
+            out.set_exception(exc)
+
+    t.submit(*args).add_done_callback(done)
+    return out
 
 
 # ``config`` is typed RigorConfig: Prefect validates flow parameters with pydantic, so an in-process caller's
@@ -53,13 +56,13 @@ def prefect_mapper(ctx):
 # (deploy/prefect.yaml: ``config: {}``) is validated into one before the run starts, against the JSON
 # schema Prefect derives from the model. A mapping is taken as it is: its missing fields are the defaults
 # (= paper); ``preset`` applies only when ``config`` is None.
-@flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS), log_prints=True)
+@flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS + 1), log_prints=True)
 def reconstruct_sequence(capture: str, out: str, config: RigorConfig | None = None, store: str | None = None,
                          preset: str = "paper", force: bool = False) -> dict:
     """Reconstruct one capture into ``out`` with ``config`` (else the named ``preset``)."""
     cfg = config if config is not None else preset_config(preset)
     ctx = prepare_run(capture, out, cfg, store, force)
-    result = run_recipe(ctx, prefect_mapper(ctx))
+    result = run_recipe(ctx, prefect_launcher)
     return {"out": str(Path(out).resolve()), **result}
 
 

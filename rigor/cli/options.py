@@ -56,7 +56,7 @@ def progress_printer():
             return
         width = 24
         fill = int(width * done / max(total, 1))
-        end = "\n" if done == total else ""
+        end = "\n" if done == total or not stream.isatty() else ""  # a log file gets whole lines
         stream.write(f"\r  {stage:<9} [{'#' * fill}{'.' * (width - fill)}] {done}/{total}{end}")
         stream.flush()
         state["stage"] = stage

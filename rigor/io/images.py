@@ -31,7 +31,7 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     """
     path = Path(path)
     data = _read_bytes(path)
-    _check_complete(path, data)
+    _check_complete(path, data[:len(_PNG_MAGIC)], data[-_TAIL:])
     try:
         with Image.open(io.BytesIO(data)) as im:
             im.load()
@@ -60,6 +60,28 @@ def image_size(path: str | os.PathLike) -> tuple[int, int]:
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
         raise CaptureError(f"{path}: unreadable image header ({type(exc).__name__}); "
                            "the file is empty, truncated or not an image") from exc
+
+
+def checked_image_size(path: str | os.PathLike) -> tuple[int, int]:
+    """(width, height) from the header, after the cheap completeness check of :func:`read_image` (the file is
+    not empty and a PNG / JPEG ends with its end marker), reading only the file's head and tail: the
+    capture check runs it on every file before the first unit, so a truncated file fails in seconds."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(_PNG_MAGIC))
+            f.seek(0, os.SEEK_END)
+            n = f.tell()
+            f.seek(max(0, n - _TAIL))
+            tail = f.read()
+    except FileNotFoundError as exc:
+        raise CaptureError(f"{path}: image file not found") from exc
+    except OSError as exc:
+        raise CaptureError(f"{path}: cannot read the image file ({exc.strerror})") from exc
+    if not n:
+        raise CaptureError(f"{path}: image file is empty (0 bytes)")
+    _check_complete(path, head, tail)
+    return image_size(path)
 
 
 def write_image(path: str | os.PathLike, rgb: np.ndarray) -> None:
@@ -100,11 +122,12 @@ def _read_bytes(path: Path) -> bytes:
     return data
 
 
-def _check_complete(path: Path, data: bytes) -> None:
-    """Decoders accept some truncated files silently; the container's end marker must be present."""
-    if data.startswith(_PNG_MAGIC) and _PNG_IEND not in data[-_TAIL:]:
+def _check_complete(path: Path, head: bytes, tail: bytes) -> None:
+    """Decoders accept some truncated files silently; the container's end marker must be present in the
+    file's last ``_TAIL`` bytes (``tail``; ``head``: its first bytes)."""
+    if head.startswith(_PNG_MAGIC) and _PNG_IEND not in tail:
         raise CaptureError(f"{path}: truncated PNG (no IEND chunk at the end); re-export the image")
-    if data.startswith(_JPEG_MAGIC) and _JPEG_EOI not in data[-_TAIL:]:
+    if head.startswith(_JPEG_MAGIC) and _JPEG_EOI not in tail:
         raise CaptureError(f"{path}: truncated JPEG (no end-of-image marker); re-export the image")
 
 

@@ -25,7 +25,7 @@ from pydantic import ValidationError
 
 from rigor.errors import CaptureError
 from rigor.io.capture import CAPTURE_FORMAT, Capture, Panorama
-from rigor.io.images import image_size
+from rigor.io.images import checked_image_size
 
 log = logging.getLogger(__name__)
 
@@ -114,7 +114,8 @@ def read_image_folder(folder: Path, *, timestamps_csv: str | os.PathLike | None 
 
 
 def validate_panoramas(origin: Path, files: list[Path], stamps: list[float]) -> tuple[int, int]:
-    """Check count, timestamps (finite, strictly increasing) and image headers (2:1, one size).
+    """Check count, timestamps (finite, strictly increasing) and every image's header and end (2:1, one
+    size, not truncated: :func:`~rigor.io.images.checked_image_size`), before any unit runs.
 
     Returns the common (width, height). ``origin`` names the capture in the count error.
     """
@@ -132,12 +133,12 @@ def validate_panoramas(origin: Path, files: list[Path], stamps: list[float]) -> 
         if i and t < stamps[i - 1]:
             raise CaptureError(f"{f}: timestamp {t!r} s is earlier than {files[i - 1].name} ({stamps[i - 1]!r} s); "
                                "timestamps must increase in file order")
-    first = image_size(files[0])
+    first = checked_image_size(files[0])
     if first[0] != 2 * first[1]:
         raise CaptureError(f"{files[0]}: size {first[0]}x{first[1]} is not a 2:1 equirect "
                            "(width must be exactly 2 x height)")
     for f in files[1:]:
-        size = image_size(f)
+        size = checked_image_size(f)
         if size != first:
             raise CaptureError(f"{f}: size {size[0]}x{size[1]} differs from {files[0].name} "
                                f"({first[0]}x{first[1]}); all panoramas must have the same size")

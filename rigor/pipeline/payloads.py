@@ -33,7 +33,8 @@ class AlignEdge(JsonRecord):
 
 @dataclass(frozen=True)
 class Alignment(JsonRecord):
-    """The align unit's attrs: the K-1 sequential edges of K blocks, in block order."""
+    """The attrs of the single align unit of stores before the per-edge units (each align unit now stores
+    one :class:`AlignEdge`): the K-1 sequential edges of K blocks, in block order."""
 
     edges: tuple[AlignEdge, ...]
 
@@ -79,14 +80,14 @@ class RepairRow(JsonRecord):
 
 @dataclass(frozen=True)
 class RepairDecisions(JsonRecord):
-    """The repair unit's attrs: one row per (block, panorama), blocks in order."""
+    """A repair unit's attrs: one row per (block, panorama) of its block."""
 
     decisions: tuple[RepairRow, ...]
 
 
 @dataclass(frozen=True)
 class BlockRepairs:
-    """What the repair unit produced: ``T_block_cam[k]`` (N_k, 4, 4) float64 repaired camera-to-block poses
+    """What the repair units produced: ``T_block_cam[k]`` (N_k, 4, 4) float64 repaired camera-to-block poses
     of block k (rigid, block units) and the decision rows."""
 
     T_block_cam: dict[int, np.ndarray]

@@ -1,74 +1,83 @@
-"""Drive one reconstruction: prepare the context, run the recipe's units in dependency order, export.
+"""Drive one reconstruction: prepare the context, run the recipe's units on a schedule, export.
 
-``run_recipe(ctx, mapper)`` is shared by the direct runner (``mapper = serial_mapper``) and the Prefect flow
-(``flows/reconstruct.py`` passes a mapper that submits each unit as a task). A mapper takes
-``(stage, fn, list_of_argument_tuples)`` and returns the results in order.
+``run_recipe(ctx, launch)`` is shared by the direct runner (``launch`` None: a pool of threads) and the Prefect
+flow (``flows/reconstruct.py`` passes a launcher that submits each unit as a task). The recipe submits every
+unit with its inputs to a :class:`~rigor.pipeline.schedule.Scheduler`, which starts each one as soon as its
+inputs exist (``schedule.mode = pipelined``) or stage by stage (``barrier``).
 """
 from __future__ import annotations
 
 import logging
 from functools import partial
-from typing import Callable
 
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.export import collect_results, export_outputs, write_run_report
 from rigor.pipeline.prepare import record_backends
-from rigor.pipeline.units_back import align, fuse, graph, repair
+from rigor.pipeline.schedule import Launch, Scheduler, thread_launcher
+from rigor.pipeline.units_back import align_edge, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
-from rigor.pipeline.units_front import blocks_of, n_chunks, predict_block, render_chunk
+from rigor.pipeline.units_front import blocks_of, chunks_of_views, n_chunks, predict_block, render_chunk
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
 
 log = logging.getLogger(__name__)
-Mapper = Callable[[str, Callable, list[tuple]], list]
 
 
-def serial_mapper(ctx: RunContext) -> Mapper:
-    """The direct runner's mapper: each unit in order, in this process, reporting progress."""
-    def run(stage: str, fn: Callable, arg_list: list[tuple]) -> list:
-        out = []
-        for i, args in enumerate(arg_list):
-            out.append(fn(*args))
-            if ctx.progress:
-                ctx.progress(stage, i + 1, len(arg_list))
-        return out
-    return run
-
-
-def run_recipe(ctx: RunContext, mapper: Mapper | None = None) -> dict:
+def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
     """Run every unit (reusing what the store has), write the run directory's outputs and, for a capture
     with ground truth, evaluate. Returns ``{"summary": ..., "metrics": ... | None}``."""
-    mapper = mapper or serial_mapper(ctx)
     ctx.check_backends()
     record_backends(ctx)
+    close = None
+    if launch is None:
+        launch, close = thread_launcher(ctx.cfg.schedule.cpu_workers + 1)  # + the device lane
+    sched = Scheduler(launch, ctx.cfg.schedule.cpu_workers, ctx.cfg.schedule.mode == "barrier", ctx.progress)
     try:
-        result = _run_units(ctx, mapper)
+        result = _run_units(ctx, sched)
     except BaseException as exc:
         ctx.runlog.finish_run("failed", f"{type(exc).__name__}: {exc}")
         raise
+    finally:
+        if close is not None:
+            close()
     ctx.runlog.finish_run("completed")
     return result
 
 
-def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
+def _run_units(ctx: RunContext, sched: Scheduler) -> dict:
     """The recipe: render, predict, align, repair, [describe, retrieve, joint, verify], graph, fuse, then
     export from the typed results and evaluate (report.html rewritten with the metrics)."""
-    blocks = blocks_of(ctx)
-    render_refs = mapper("render", partial(render_chunk, ctx), [(c,) for c in range(n_chunks(ctx))])
-    pred_refs = mapper("predict", partial(predict_block, ctx), [(b, render_refs) for b in blocks])
-    align_ref = mapper("align", partial(align, ctx), [(blocks, pred_refs)])[0]
-    repair_ref = mapper("repair", partial(repair, ctx), [(blocks, pred_refs)])[0]
-    cands, verify_refs = [], []
+    blocks, run = blocks_of(ctx), sched.submit
+
+    def chunks(view_ids) -> dict:  # the render units a prediction reads, by chunk index
+        return {c: renders[c] for c in chunks_of_views(view_ids)}
+
+    renders = [run("render", partial(render_chunk, ctx), c) for c in range(n_chunks(ctx))]
+    sched.barrier()
+    preds = [run("predict", partial(predict_block, ctx), b, chunks(b.view_ids)) for b in blocks]
+    sched.barrier()
+    aligns = [run("align", partial(align_edge, ctx), blocks, k, [preds[k - 1], preds[k]]) for k in range(1, len(blocks))]
+    sched.barrier()
+    repairs = [run("repair", partial(repair, ctx), b, p) for b, p in zip(blocks, preds)]
+    sched.barrier()
+    cands, verifies = [], []
     if ctx.cfg.retrieval.mode != "none":
-        desc_refs = mapper("describe", partial(describe_chunk, ctx), [(c, r) for c, r in enumerate(render_refs)])
-        retrieve_ref = mapper("retrieve", partial(retrieve, ctx), [(desc_refs,)])[0]
-        cands, jobs = jobs_from(ctx, retrieve_ref, blocks)
-        joint_refs = mapper("joint", partial(joint_predict, ctx), [(j, render_refs) for j in jobs])
-        verify_refs = mapper("verify", partial(verify, ctx), [(j, r, pred_refs) for j, r in zip(jobs, joint_refs)])
-    graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs)])[0]
-    fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
-    results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
+        descs = [run("describe", partial(describe_chunk, ctx), c, r) for c, r in enumerate(renders)]
+        sched.barrier()
+        cands, jobs = jobs_from(ctx, sched.result(run("retrieve", partial(retrieve, ctx), descs)), blocks)
+        joints = [run("joint", partial(joint_predict, ctx), j, chunks(list(range(*j.range_a)) + list(range(*j.range_b))))
+                  for j in jobs]
+        sched.barrier()
+        verifies = [run("verify", partial(verify, ctx), j, r, {i: preds[i] for i in (j.block_a.index, j.block_b.index)})
+                    for j, r in zip(jobs, joints)]
+        sched.barrier()
+    graph_node = run("graph", partial(graph, ctx), aligns, verifies)
+    fuse_ref = sched.result(run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node))
+    sched.wait_all()
+    refs = [[sched.result(n) for n in nodes] for nodes in (preds, aligns, repairs, verifies)]
+    results = collect_results(ctx, blocks, refs[0], refs[1], refs[2], sched.result(graph_node), fuse_ref, cands,
+                              refs[3])
     report = export_outputs(ctx, results)
-    metrics = mapper("evaluate", partial(evaluate_against_capture, ctx), [()])[0]
+    metrics = sched.result(run("evaluate", partial(evaluate_against_capture, ctx)))
     if metrics is not None:
         write_run_report(ctx, ctx.out_dir / "reconstruction" / "report.html", report, metrics)
     return {"summary": report.summary, "metrics": metrics}

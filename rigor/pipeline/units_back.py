@@ -20,74 +20,71 @@ from rigor.method.graph import LoopEdge, chain, optimize_pose_graph
 from rigor.method.graph_information import AlignEvidence
 from rigor.method.repair.rig_fit import repair_block
 from rigor.pipeline.context import RunContext
-from rigor.pipeline.payloads import (AlignEdge, Alignment, BlockRepairs, FuseAttrs, FusedCloud, PoseGraph,
+from rigor.pipeline.payloads import (AlignEdge, BlockRepairs, FuseAttrs, FusedCloud, PoseGraph,
                                      RepairDecisions, RepairRow)
 from rigor.pipeline.stage_keys import stage_config, unit_key
 from rigor.pipeline.units_front import load_prediction
 from rigor.pipeline.units_loops import read_verification
 
 
-def align(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
-    """Align unit: the K-1 sequential Sim(3) edges between adjacent blocks from their shared views.
+def align_edge(ctx: RunContext, blocks: list[Block], k: int, pred_refs: list[ArtifactRef]) -> ArtifactRef:
+    """Align unit of sequential edge ``k`` (1..K-1): the Sim(3) between blocks k-1 and k from their shared
+    views, so that edge k runs as soon as block k is predicted (rigor/pipeline/schedule.py).
 
     Args:
-        blocks: the K blocks; ``pred_refs``: their predictions, by block index.
+        blocks: the K blocks; ``k``: the edge; ``pred_refs``: the predictions of blocks k-1 and k.
     Returns:
-        Ref whose attrs are :class:`Alignment` (read with :func:`read_alignment`); edge k's ``S`` maps block
-        k's frame into block k-1's (block units).
+        Ref whose attrs are one :class:`AlignEdge` (read the edges with :func:`read_alignment`); its ``S``
+        maps block k's frame into block k-1's (block units).
     """
-    key = unit_key("align", align_stage, ctx.cfg, None, [r.key for r in pred_refs])
+    a, b = blocks[k - 1], blocks[k]
+    key = unit_key("align", align_stage, ctx.cfg, None, [r.key for r in pred_refs],
+                   extra={"edge": [[a.start, a.stop], [b.start, b.stop]]})
     cfg = stage_config(ctx.cfg, align_stage)
 
     def compute():
-        edges = []
-        prev = load_prediction(ctx, pred_refs[0])
-        for k in range(1, len(blocks)):
-            nxt = load_prediction(ctx, pred_refs[k])
-            res = align_blocks(prev, blocks[k - 1], nxt, blocks[k], cfg)
-            edges.append(AlignEdge(k, res.S, res))
-            prev = nxt
-        bad = sum(1 for e in edges if not e.diagnostics.ok)
-        return {}, to_json(Alignment(tuple(edges))), {"edges": len(edges), "bridged": bad}
+        res = align_blocks(load_prediction(ctx, pred_refs[0]), a, load_prediction(ctx, pred_refs[1]), b, cfg)
+        return {}, to_json(AlignEdge(k, res.S, res)), {"edge": k, "bridged": not res.ok}
 
-    return ctx.unit("align", "align", "alignment", key, compute)
+    return ctx.unit(f"align/edge-{k:04d}", "align", "alignment", key, compute)
 
 
-def read_alignment(ctx: RunContext, ref: ArtifactRef) -> list[AlignEdge]:
-    """The align unit's K-1 sequential edges, edge k (1..K-1) at position k-1."""
-    return list(from_json(Alignment, ctx.store.read(ref)[1]).edges)
+def read_alignment(ctx: RunContext, refs: list[ArtifactRef]) -> list[AlignEdge]:
+    """The align units' K-1 sequential edges (``refs`` in edge order), edge k (1..K-1) at position k-1."""
+    return [from_json(AlignEdge, ctx.store.read(r)[1]) for r in refs]
 
 
-def repair(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef]) -> ArtifactRef:
-    """Repair unit: rig fit and validated single-view repair of every complete panorama of every block.
+def repair(ctx: RunContext, block: Block, pred_ref: ArtifactRef) -> ArtifactRef:
+    """Repair unit of ``block``: rig fit and validated single-view repair of each of its complete panoramas.
 
     Returns:
-        Ref of arrays ``T_<kkkk>`` (N_k, 4, 4) float64 (block k's repaired camera-to-block poses, block units)
-        and attrs :class:`RepairDecisions` (read both with :func:`read_repair`).
+        Ref of array ``T`` (N, 4, 4) float64 (the block's repaired camera-to-block poses, block units) and
+        attrs :class:`RepairDecisions` (read the blocks' with :func:`read_repair`).
     """
-    key = unit_key("repair", repair_stage, ctx.cfg, None, [r.key for r in pred_refs])
+    key = unit_key("repair", repair_stage, ctx.cfg, None, [pred_ref.key], extra={"views": [block.start, block.stop]})
     cfg = stage_config(ctx.cfg, repair_stage)
 
     def compute():
-        arrays, rows = {}, []
-        for b, ref in zip(blocks, pred_refs):
-            res = repair_block(load_prediction(ctx, ref), list(b.view_ids), cfg)
-            arrays[f"T_{b.index:04d}"] = res.T_block_cam
-            rows += [RepairRow.of(b.index, d) for d in res.decisions]
+        res = repair_block(load_prediction(ctx, pred_ref), list(block.view_ids), cfg)
+        rows = [RepairRow.of(block.index, d) for d in res.decisions]
         applied = sum(1 for r in rows if r.applied)
-        return arrays, to_json(RepairDecisions(tuple(rows))), {"panorama_blocks": len(rows), "applied": applied}
+        return {"T": res.T_block_cam}, to_json(RepairDecisions(tuple(rows))), {"panoramas": len(rows),
+                                                                              "applied": applied}
 
-    return ctx.unit("repair", "repair", "repair", key, compute)
-
-
-def read_repair(ctx: RunContext, ref: ArtifactRef) -> BlockRepairs:
-    """The repair unit's poses (by block index) and decision rows."""
-    arrays, attrs = ctx.store.read(ref)
-    T = {int(name[2:]): a for name, a in arrays.items() if name.startswith("T_")}
-    return BlockRepairs(T, from_json(RepairDecisions, attrs).decisions)
+    return ctx.unit(f"repair/block-{block.index:04d}", "repair", "repair", key, compute)
 
 
-def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef]) -> ArtifactRef:
+def read_repair(ctx: RunContext, blocks: list[Block], refs: list[ArtifactRef]) -> BlockRepairs:
+    """The repair units' poses (by block index) and decision rows (in block order)."""
+    T, rows = {}, []
+    for b, ref in zip(blocks, refs):
+        arrays, attrs = ctx.store.read(ref)
+        T[b.index] = arrays["T"]
+        rows += list(from_json(RepairDecisions, attrs).decisions)
+    return BlockRepairs(T, tuple(rows))
+
+
+def graph(ctx: RunContext, align_refs: list[ArtifactRef], verify_refs: list[ArtifactRef]) -> ArtifactRef:
     """Graph unit: the Sim(3) pose graph over the sequential edges (weighted by their alignment evidence) and
     the accepted loops (by their attachment residuals); docs/method.md, "Pose graph".
 
@@ -95,11 +92,11 @@ def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef
         Ref whose attrs are :class:`PoseGraph` (read with :func:`read_graph`): ``G`` (K Sim3, block k ->
         world = block 0's frame) and the sequential chain ``G_pre_loop``.
     """
-    key = unit_key("graph", graph_stage, ctx.cfg, None, [align_ref.key] + [r.key for r in verify_refs])
+    key = unit_key("graph", graph_stage, ctx.cfg, None, [r.key for r in align_refs] + [r.key for r in verify_refs])
     cfg = stage_config(ctx.cfg, graph_stage)
 
     def compute():
-        edges = read_alignment(ctx, align_ref)
+        edges = read_alignment(ctx, align_refs)
         seq = [e.S for e in edges]
         evidence = [AlignEvidence.from_result(e.diagnostics) for e in edges]
         loops = []
@@ -129,7 +126,7 @@ def graph_digest(ctx: RunContext, graph_ref: ArtifactRef) -> str:
     return "G:" + hashlib.sha256(canonical_json(G).encode()).hexdigest()
 
 
-def fuse(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], repair_ref: ArtifactRef,
+def fuse(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], repair_refs: list[ArtifactRef],
          graph_ref: ArtifactRef) -> ArtifactRef:
     """Fuse unit: owner points of every block (repaired poses, moved by its ``G``), cleaned by occupancy.
 
@@ -138,12 +135,12 @@ def fuse(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], rep
         :class:`FuseAttrs` (read all with :func:`read_cloud`).
     """
     key = unit_key("fuse", fuse_stage, ctx.cfg, None,
-                   [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref)])
+                   [r.key for r in pred_refs] + [r.key for r in repair_refs] + [graph_digest(ctx, graph_ref)])
     cfg = stage_config(ctx.cfg, fuse_stage)
 
     def compute():
         G = read_graph(ctx, graph_ref).G
-        rep = read_repair(ctx, repair_ref)
+        rep = read_repair(ctx, blocks, repair_refs)
         with tempfile.TemporaryDirectory(dir=ctx.out_dir) as tmp:
             fusion = StreamingFusion(tmp)
             for b, ref in zip(blocks, pred_refs):

@@ -51,15 +51,15 @@ def simulated_notice(identity: dict) -> str | None:
     return None
 
 
-def collect_results(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], align_ref: ArtifactRef,
-                    repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef,
+def collect_results(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], align_refs: list[ArtifactRef],
+                    repair_refs: list[ArtifactRef], graph_ref: ArtifactRef, fuse_ref: ArtifactRef,
                     cands: list[LoopCandidate], verify_refs: list[ArtifactRef]) -> RunResults:
     """Read every unit's typed result from the store (``cands``: the retrieved candidates, best first)."""
     K_views = np.empty((N_VIEWS * ctx.capture.n_panoramas, 3, 3))
     for b, ref in zip(blocks, pred_refs):
         K = load_prediction(ctx, ref).K
         K_views[b.own_start:b.own_stop] = K[b.own_start - b.start:b.own_stop - b.start]
-    return RunResults(blocks, K_views, read_alignment(ctx, align_ref), read_repair(ctx, repair_ref),
+    return RunResults(blocks, K_views, read_alignment(ctx, align_refs), read_repair(ctx, blocks, repair_refs),
                       read_graph(ctx, graph_ref), read_cloud(ctx, fuse_ref), list(cands),
                       [read_verification(ctx, r) for r in verify_refs])
 

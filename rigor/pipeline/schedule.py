@@ -1,0 +1,168 @@
+"""The run's schedule: which unit starts when (docs/architecture.md §6).
+
+A :class:`Scheduler` takes units as ``submit(stage, fn, *args)``; an argument may be a :class:`Node` (another
+unit's result) or a list / dict of them, and the unit starts once every one of them exists:
+
+- ``pipelined`` (default): as soon as its inputs exist, so render chunk k+1 runs while block k is predicted,
+  align / repair / describe of block k while block k+1 is predicted, retrieval and verification as soon as
+  their inputs exist;
+- ``barrier``: the recipe waits after each stage (:meth:`Scheduler.barrier`), every render, then every
+  prediction, ... (the schedule before pipelining, kept for the benchmark and for comparison).
+
+Two lanes: the device lane runs one predictor unit at a time (``DEVICE_STAGES``: one GPU serialises them
+anyway), the CPU lane up to ``cpu_workers`` other units at once; each lane starts its ready units in
+submission order. Units are started only from the thread that drives the scheduler (the one that calls
+``submit`` / ``result``), so a Prefect flow can submit its tasks from its own thread; a *launcher*
+``launch(stage, fn, args) -> concurrent.futures.Future`` starts one unit (threads here, Prefect tasks in
+``flows/reconstruct.py``). Outputs do not depend on the schedule: each unit is a pure function of its inputs.
+"""
+from __future__ import annotations
+
+import heapq
+import queue
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+Launch = Callable[[str, Callable, tuple], Future]
+DEVICE_STAGES = frozenset({"predict", "joint"})
+
+
+@dataclass(eq=False)
+class Node:
+    """One submitted unit: its inputs, and its result once done."""
+
+    stage: str
+    fn: Callable
+    args: tuple
+    seq: int
+    deps: list["Node"] = field(default_factory=list)
+    done: bool = False
+    value: Any = None
+    error: BaseException | None = None
+
+
+def _deps_of(args) -> list[Node]:
+    found: list[Node] = []
+    for a in args:
+        if isinstance(a, Node):
+            found.append(a)
+        elif isinstance(a, (list, tuple)):
+            found += _deps_of(a)
+        elif isinstance(a, dict):
+            found += _deps_of(list(a.values()))
+    return found
+
+
+def _resolve(a):
+    if isinstance(a, Node):
+        return a.value
+    if isinstance(a, list):
+        return [_resolve(x) for x in a]
+    if isinstance(a, tuple):
+        return tuple(_resolve(x) for x in a)
+    if isinstance(a, dict):
+        return {k: _resolve(v) for k, v in a.items()}
+    return a
+
+
+def thread_launcher(workers: int) -> tuple[Launch, Callable[[], None]]:
+    """A launcher on a pool of ``workers`` threads, and the function that shuts the pool down."""
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="rigor-unit")
+    return (lambda stage, fn, args: pool.submit(fn, *args)), (lambda: pool.shutdown(wait=True))
+
+
+class Scheduler:
+    """Starts submitted units when their inputs exist (see the module docstring)."""
+
+    def __init__(self, launch: Launch, cpu_workers: int, barrier: bool = False,
+                 progress: Callable[[str, int, int], None] | None = None):
+        self._launch, self._cpu_workers, self._barrier, self._progress = launch, max(1, cpu_workers), barrier, progress
+        self._ready: dict[bool, list] = {True: [], False: []}  # device lane?, heap of (seq, node)
+        self._running = {True: 0, False: 0}
+        self._waiting: list[Node] = []
+        self._nodes: list[Node] = []
+        self._finished: queue.SimpleQueue = queue.SimpleQueue()
+        self._counts: dict[str, list[int]] = {}  # stage -> [done, submitted]
+        self._in_flight = 0
+        self._failed: Node | None = None
+        self._seq = 0
+
+    def submit(self, stage: str, fn: Callable, *args) -> Node:
+        """Submit unit ``fn(*args)`` of ``stage`` (Node arguments are replaced by their results)."""
+        node = Node(stage, fn, args, self._seq, _deps_of(args))
+        self._seq += 1
+        self._counts.setdefault(stage, [0, 0])[1] += 1
+        self._waiting.append(node)
+        self._nodes.append(node)
+        self._pump()
+        return node
+
+    def result(self, node: Node):
+        """Wait for ``node`` (starting units meanwhile) and return its result; the first failure of any unit
+        is raised here, once the units already running have finished."""
+        while not node.done and self._failed is None:
+            self._step()
+        if self._failed is not None:
+            self._drain()
+            raise self._failed.error
+        return node.value
+
+    def barrier(self) -> None:
+        """In the barrier schedule, wait until every submitted unit is done; a no-op when pipelined."""
+        if self._barrier:
+            self.wait_all()
+
+    def wait_all(self) -> None:
+        """Wait until every submitted unit is done (raising the first failure)."""
+        for node in list(self._nodes):
+            self.result(node)
+
+    # ------------------------------------------------------------------ internals (driving thread only)
+    def _pump(self) -> None:
+        still = []
+        for node in self._waiting:
+            if all(d.done and d.error is None for d in node.deps):
+                heapq.heappush(self._ready[node.stage in DEVICE_STAGES], (node.seq, node))
+            else:
+                still.append(node)
+        self._waiting = still
+        if self._failed is not None:
+            return
+        for device, limit in ((True, 1), (False, self._cpu_workers)):
+            heap = self._ready[device]
+            while heap and self._running[device] < limit:
+                _, node = heapq.heappop(heap)
+                self._start(node, device)
+
+    def _start(self, node: Node, device: bool) -> None:
+        self._running[device] += 1
+        self._in_flight += 1
+        try:
+            fut = self._launch(node.stage, node.fn, tuple(_resolve(a) for a in node.args))
+        except BaseException as exc:  # the launcher itself failed: the unit failed
+            fut = Future()
+            fut.set_exception(exc)
+        fut.add_done_callback(lambda f, n=node, d=device: self._finished.put((n, d, f)))
+
+    def _step(self) -> None:
+        """Take one finished unit (blocking), record it, start what became ready."""
+        node, device, fut = self._finished.get()
+        self._running[device] -= 1
+        self._in_flight -= 1
+        node.done = True
+        try:
+            node.value = fut.result()
+        except BaseException as exc:
+            node.error = exc
+            if self._failed is None:
+                self._failed = node
+        counts = self._counts[node.stage]
+        counts[0] += 1
+        if self._progress and node.error is None:
+            self._progress(node.stage, counts[0], counts[1])
+        self._pump()
+
+    def _drain(self) -> None:
+        while self._in_flight:
+            self._step()
