@@ -29,8 +29,27 @@ RUN_LOGGERS = ("prefect.task_runs", "prefect.flow_runs")
 def quiet_run_records(record: logging.LogRecord) -> bool:
     """Terminal filter: drop Prefect's per-task/flow-run INFO lines ("Finished in state Completed()", one
     per stage unit); the progress bars say the same. Prefect's own API handler still records them for the
-    UI, and ``--verbose`` shows them."""
-    return record.levelno >= logging.WARNING or not record.name.startswith(RUN_LOGGERS)
+    UI, and ``--verbose`` shows them. A task or flow run that failed on a :class:`RigorError` (bad input,
+    missing weights) is not shown either: the error reaches the terminal as its one line."""
+    if not record.name.startswith(RUN_LOGGERS):
+        return True
+    if record.exc_info and isinstance(record.exc_info[1], RigorError):
+        return False  # bad input: main() prints its one line; the traceback stays in Prefect's log
+    if record.levelno >= logging.ERROR and _failed_on_rigor_error(record.getMessage()):
+        return False  # "Finished in state Failed('... encountered an exception CaptureError: ...')"
+    return record.levelno >= logging.WARNING
+
+
+def _rigor_error_names(cls: type = RigorError) -> set[str]:
+    return {cls.__name__}.union(*(_rigor_error_names(c) for c in cls.__subclasses__()))
+
+
+def _failed_on_rigor_error(message: str) -> bool:
+    """A run's final state names the exception that failed it (``exception CaptureError: ...``)."""
+    if not message.startswith("Finished in state Failed"):
+        return False
+    names = _rigor_error_names()
+    return any(f"exception {n}:" in message or f"exception: {n}:" in message for n in names)
 
 
 def main(argv: list[str] | None = None) -> int:

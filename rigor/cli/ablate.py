@@ -11,7 +11,7 @@ from rigor.cli.tables import METRIC_COLUMNS, format_table
 from rigor.config import PRESETS, nested_to_dotted
 from rigor.errors import ConfigError
 from rigor.eval.loop_truth import accepted_truth_counts
-from rigor.io.readers import open_capture
+from rigor.io.readers import has_ground_truth
 
 ABLATION_PRESETS = ("sequential", "legacy", "no-repair", "paper-reference-graph", "paper")
 ABLATION_COLUMNS = METRIC_COLUMNS + (("n_loops_accepted_true", "true acc."), ("n_loops_accepted_false", "false acc."))
@@ -50,7 +50,7 @@ def run(args) -> int:
     args.set = base_overrides(args.preset) + list(args.set)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    synthetic = open_capture(Path(args.capture)).ground_truth is not None
+    synthetic = has_ground_truth(args.capture)  # a video is not decoded here
     store = args.store or str((out / "artifacts").resolve())  # shared: presets reuse each other's units
     rows = []
     for preset in args.presets:

@@ -2,10 +2,9 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 from rigor.cli.options import add_config_args, config_from_args, progress_printer
-from rigor.io.readers import open_capture
+from rigor.io.readers import has_ground_truth
 
 
 def add_parser(sub) -> None:
@@ -30,7 +29,7 @@ def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_
 
 
 def run(args) -> int:
-    synthetic = open_capture(Path(args.capture)).ground_truth is not None
+    synthetic = has_ground_truth(args.capture)  # a video is not decoded here
     cfg = config_from_args(args, synthetic)
     result = reconstruct(args.capture, args.out, cfg, args.store, args.force, args.no_flow)
     print(json.dumps(result["summary"], indent=1))

@@ -43,7 +43,7 @@ def open_capture(path: str | os.PathLike, *, rate_hz: float = 3.0, frames_dir: s
     """Read a capture from a folder (with or without ``capture.json``) or a video file.
 
     ``rate_hz``: panorama rate sampled from a video; ``frames_dir``: where a video's frames are written as PNG
-    (default: ``<video stem>_frames`` beside the video); ``timestamps_csv``: explicit timestamp table for a
+    (default: a temporary folder, never beside the video; ``rigor run`` decodes into its artifact store); ``timestamps_csv``: explicit timestamp table for a
     folder of images. Raises :class:`CaptureError` for anything unusable.
     """
     p = Path(path)
@@ -63,6 +63,15 @@ def open_capture(path: str | os.PathLike, *, rate_hz: float = 3.0, frames_dir: s
         return read_video(p, rate_hz=rate_hz, frames_dir=frames_dir)
     raise CaptureError(f"{p}: not a capture (expected a folder, a capture.json or a video with suffix "
                        f"{', '.join(VIDEO_SUFFIXES)})")
+
+
+def has_ground_truth(path: str | os.PathLike) -> bool:
+    """Whether the capture at ``path`` is synthetic (carries ground truth); a video never is, and is not
+    decoded to find out."""
+    p = Path(path)
+    if p.is_file() and p.suffix.lower() in VIDEO_SUFFIXES:
+        return False
+    return open_capture(p).ground_truth is not None
 
 
 def load_capture_json(folder: Path) -> Capture:

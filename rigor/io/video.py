@@ -6,9 +6,12 @@ dropped frames do not shift the sampling. Timestamps are the stream's, in second
 """
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import cv2
@@ -22,14 +25,54 @@ log = logging.getLogger(__name__)
 _EPS_S = 1e-6  # tolerance of the grid comparison (stream timestamps are rounded to ms)
 
 
+FRAMES_KIND = "video-frames"
+
+
 def default_frames_dir(video: Path) -> Path:
-    """``<video stem>_frames`` beside the video."""
-    return video.with_name(f"{video.stem}_frames")
+    """A fresh temporary folder (never beside the video, whose folder may be read-only); ``rigor run`` decodes
+    into the run's artifact store instead (:func:`open_video_in_store`)."""
+    return Path(tempfile.mkdtemp(prefix=f"rigor-{video.stem}-frames-"))
+
+
+def frames_dir_in_store(store_root: Path, video: Path, rate_hz: float) -> Path:
+    """``STORE/video-frames/<sha256 of the video's bytes, 16 hex>-<rate>hz``: content-keyed, so one decode
+    serves every run on that store."""
+    h = hashlib.sha256()
+    with open(video, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return Path(store_root) / FRAMES_KIND / f"{h.hexdigest()[:16]}-{float(rate_hz):g}hz"
+
+
+def open_video_in_store(video: str | os.PathLike, store_root: Path, *, rate_hz: float = 3.0) -> Capture:
+    """The capture of ``video`` with its frames in the artifact store at ``store_root``: decoded once (into a
+    temporary sibling, renamed into place when complete, ``capture.json`` last), reused by later calls."""
+    from rigor.io.readers import load_capture_json
+
+    video = Path(video).resolve()
+    final = frames_dir_in_store(store_root, video, rate_hz)
+    if (final / "capture.json").is_file():
+        log.info("video %s: reusing its decoded frames in %s", video, final)
+        return load_capture_json(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.partial-", dir=final.parent))
+    try:
+        capture = read_video(video, rate_hz=rate_hz, frames_dir=tmp)
+        capture.save(tmp / "capture.json")
+        try:
+            tmp.rename(final)
+        except OSError:  # another run published the same decode first
+            if not (final / "capture.json").is_file():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return load_capture_json(final)
 
 
 def read_video(video: str | os.PathLike, *, rate_hz: float = 3.0,
                frames_dir: str | os.PathLike | None = None) -> Capture:
-    """Sample ``video`` at ``rate_hz``; frames go to ``frames_dir/frame_{k:06d}.png`` (k = frame number).
+    """Sample ``video`` at ``rate_hz``; frames go to ``frames_dir/frame_{k:06d}.png`` (k = frame number;
+    default: :func:`default_frames_dir`).
 
     Returns a Capture with ``source='video'``, ``root = frames_dir`` and ``Panorama.frame_index = k``.
     Raises :class:`CaptureError` for an unreadable video, a non-2:1 frame size, non-increasing stream

@@ -8,9 +8,12 @@ from pathlib import Path
 
 from rigor.config import RigorConfig
 from rigor.errors import OutputDirError
-from rigor.io.readers import open_capture
+from rigor.io.capture import Capture
+from rigor.io.readers import VIDEO_SUFFIXES, open_capture
 from rigor.io.runlog import RunLog
 from rigor.io.store import ArtifactStore
+from rigor.io.store_fs import StoreFS
+from rigor.io.video import open_video_in_store
 from rigor.pipeline.context import RunContext, mask_projection
 
 log = logging.getLogger(__name__)
@@ -48,19 +51,29 @@ def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig,
     """Open the capture, check ``out_dir`` (see :func:`check_out_dir`), build the backends (missing weights
     fail here), open the store (default ``out_dir/artifacts``) and the run log; ``progress(stage, i, n)``
     is called after each unit when given."""
-    capture = open_capture(Path(capture_path))
     out_dir = Path(out_dir)
+    store_url = store_url or str((out_dir / "artifacts").resolve())
+    capture = open_run_capture(Path(capture_path), out_dir, store_url)
     capture_key = capture.digest()
     check_out_dir(out_dir, capture_key, force)
     backends = make_backends(cfg, capture)  # missing weights fail here, before anything is written
     out_dir.mkdir(parents=True, exist_ok=True)
-    store = ArtifactStore(store_url or str((out_dir / "artifacts").resolve()))
+    store = ArtifactStore(store_url)
     runlog = RunLog(out_dir / "run.json", capture=str(Path(capture_path).resolve()), input_digest=capture_key,
                     config=cfg.model_dump(mode="json"), versions=versions(), store=store.url)
     ctx = RunContext(capture=capture, cfg=cfg, store=store, out_dir=out_dir, runlog=runlog,
                      capture_key=capture_key, progress=progress)
     ctx.__dict__.update(backends)  # RunContext's cached backend properties
     return ctx
+
+
+def open_run_capture(path: Path, out_dir: Path, store_url: str) -> Capture:
+    """The run's capture: a video's frames are decoded once, into the run's artifact store (reused by every
+    run on that store; ``OUT/artifacts`` when the store is not a local folder), never beside the video."""
+    if not (path.is_file() and path.suffix.lower() in VIDEO_SUFFIXES):
+        return open_capture(path)
+    root = StoreFS(store_url).local_path() or (out_dir / "artifacts").resolve()
+    return open_video_in_store(path, root)
 
 
 def make_backends(cfg: RigorConfig, capture) -> dict:

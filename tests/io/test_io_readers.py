@@ -1,5 +1,7 @@
 """rigor.io.readers / rigor.io.video: every capture source and every bad-input rule (docs/architecture.md §9)."""
 import math
+import shutil
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -149,6 +151,17 @@ def test_unreadable_header(tmp_path):
     _one_line(e)
 
 
+@pytest.mark.parametrize("suffix,kind", [(".png", "PNG"), (".jpg", "JPEG")])
+def test_a_truncated_last_image_fails_the_capture_check(tmp_path, suffix, kind):
+    """Its header is intact (sizes read fine): only the missing end marker tells, before any unit runs."""
+    d = _folder(tmp_path, [f"a_1.0{suffix}", f"b_2.0{suffix}", f"c_3.0{suffix}"])
+    last = d / f"c_3.0{suffix}"
+    last.write_bytes(last.read_bytes()[:-20])
+    with pytest.raises(CaptureError, match=rf"c_3.0{suffix}: truncated {kind}") as e:
+        open_capture(d)
+    _one_line(e)
+
+
 @pytest.mark.parametrize("times,msg", [
     ("2.0,1.0", r"b.png: timestamp 1.0 s is earlier than a.png"),
     ("1.0,1.0", r"b.png: duplicate timestamp 1.0 s"),
@@ -258,12 +271,13 @@ def test_video_sampled_by_stream_time(tmp_path, ext, fourcc):
     assert abs(int(img[0, 0, 2]) - 80) <= 8 and abs(int(img[0, 0, 0]) - 175) <= 8  # RGB of BGR (80, 0, 175)
 
 
-def test_video_default_frames_dir(tmp_path):
+def test_video_default_frames_dir_is_never_beside_the_video(tmp_path):
     video = _video(tmp_path / "walk.avi", 4)
     cap = open_capture(video, rate_hz=100.0)
-    assert cap.root == str(tmp_path.resolve() / "walk_frames")
+    assert not Path(cap.root).is_relative_to(tmp_path) and sorted(tmp_path.iterdir()) == [video]
     assert [p.frame_index for p in cap.panoramas] == [0, 1, 2, 3]
     assert all(cap.path_of(p).is_file() for p in cap.panoramas)
+    shutil.rmtree(cap.root)
 
 
 def test_video_wrong_aspect(tmp_path):
