@@ -19,8 +19,9 @@ from rigor.config import RigorConfig, preset_config  # noqa: E402
 from rigor.errors import RigorError  # noqa: E402
 from rigor.pipeline.prepare import prepare_run  # noqa: E402
 from rigor.pipeline.run import run_recipe  # noqa: E402
+from rigor.pipeline.schedule import DEVICE_SLOTS  # noqa: E402
 
-WORKERS = int(os.environ.get("RIGOR_WORKERS", "2"))  # CPU units at once; the task runner adds the device lane
+WORKERS = int(os.environ.get("RIGOR_WORKERS", "2"))  # CPU units at once; the task runner adds the device lane's
 
 
 def _retry_unless_user_error(task, task_run, state) -> bool:
@@ -56,7 +57,7 @@ def prefect_launcher(stage: str, fn, args: tuple) -> Future:
 # (deploy/prefect.yaml: ``config: {}``) is validated into one before the run starts, against the JSON
 # schema Prefect derives from the model. A mapping is taken as it is: its missing fields are the defaults
 # (= paper); ``preset`` applies only when ``config`` is None.
-@flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS + 1), log_prints=True)
+@flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS + DEVICE_SLOTS), log_prints=True)
 def reconstruct_sequence(capture: str, out: str, config: RigorConfig | None = None, store: str | None = None,
                          preset: str = "paper", force: bool = False) -> dict:
     """Reconstruct one capture into ``out`` with ``config`` (else the named ``preset``)."""

@@ -13,7 +13,7 @@ from functools import partial
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.export import collect_results, export_outputs, write_run_report
 from rigor.pipeline.prepare import record_backends
-from rigor.pipeline.schedule import Launch, Scheduler, thread_launcher
+from rigor.pipeline.schedule import DEVICE_SLOTS, Launch, Scheduler, thread_launcher
 from rigor.pipeline.units_back import align_edge, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, chunks_of_views, n_chunks, predict_block, render_chunk
@@ -29,7 +29,7 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
     record_backends(ctx)
     close = None
     if launch is None:
-        launch, close = thread_launcher(ctx.cfg.schedule.cpu_workers + 1)  # + the device lane
+        launch, close = thread_launcher(ctx.cfg.schedule.cpu_workers + DEVICE_SLOTS)
     sched = Scheduler(launch, ctx.cfg.schedule.cpu_workers, ctx.cfg.schedule.mode == "barrier", ctx.progress)
     try:
         result = _run_units(ctx, sched)
@@ -44,31 +44,37 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
 
 
 def _run_units(ctx: RunContext, sched: Scheduler) -> dict:
-    """The recipe: render, predict, align, repair, [describe, retrieve, joint, verify], graph, fuse, then
+    """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], graph, fuse, then
     export from the typed results and evaluate (report.html rewritten with the metrics)."""
     blocks, run = blocks_of(ctx), sched.submit
 
     def chunks(view_ids) -> dict:  # the render units a prediction reads, by chunk index
         return {c: renders[c] for c in chunks_of_views(view_ids)}
 
+    loops = ctx.cfg.retrieval.mode != "none"
     renders = [run("render", partial(render_chunk, ctx), c) for c in range(n_chunks(ctx))]
+    sched.barrier()
+    # descriptors first: retrieval, hence the joint predictions, can then start while blocks are predicted
+    descs = [run("describe", partial(describe_chunk, ctx), c, r) for c, r in enumerate(renders)] if loops else []
     sched.barrier()
     preds = [run("predict", partial(predict_block, ctx), b, chunks(b.view_ids)) for b in blocks]
     sched.barrier()
     aligns = [run("align", partial(align_edge, ctx), blocks, k, [preds[k - 1], preds[k]]) for k in range(1, len(blocks))]
     sched.barrier()
-    repairs = [run("repair", partial(repair, ctx), b, p) for b, p in zip(blocks, preds)]
+    repairs = [run("repair", partial(repair, ctx), b, p, after=p) for b, p in zip(blocks, preds)]  # block by block
     sched.barrier()
     cands, verifies = [], []
-    if ctx.cfg.retrieval.mode != "none":
-        descs = [run("describe", partial(describe_chunk, ctx), c, r) for c, r in enumerate(renders)]
+    if loops:
+        retrieved = run("retrieve", partial(retrieve, ctx), descs, after=descs[-1])  # ahead of align / repair
+        cands, jobs = jobs_from(ctx, sched.result(retrieved), blocks)
+        # a joint prediction and its verification come right after the later of the job's two blocks, so they
+        # run while the next blocks are predicted, not after the last one
+        later = [preds[max(j.block_a.index, j.block_b.index)] for j in jobs]
+        joints = [run("joint", partial(joint_predict, ctx), j, chunks(list(range(*j.range_a)) + list(range(*j.range_b))),
+                      after=p) for j, p in zip(jobs, later)]
         sched.barrier()
-        cands, jobs = jobs_from(ctx, sched.result(run("retrieve", partial(retrieve, ctx), descs)), blocks)
-        joints = [run("joint", partial(joint_predict, ctx), j, chunks(list(range(*j.range_a)) + list(range(*j.range_b))))
-                  for j in jobs]
-        sched.barrier()
-        verifies = [run("verify", partial(verify, ctx), j, r, {i: preds[i] for i in (j.block_a.index, j.block_b.index)})
-                    for j, r in zip(jobs, joints)]
+        verifies = [run("verify", partial(verify, ctx), j, r, {i: preds[i] for i in (j.block_a.index, j.block_b.index)},
+                        after=p) for j, r, p in zip(jobs, joints, later)]
         sched.barrier()
     graph_node = run("graph", partial(graph, ctx), aligns, verifies)
     fuse_ref = sched.result(run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node))

@@ -9,9 +9,10 @@ unit's result) or a list / dict of them, and the unit starts once every one of t
 - ``barrier``: the recipe waits after each stage (:meth:`Scheduler.barrier`), every render, then every
   prediction, ... (the schedule before pipelining, kept for the benchmark and for comparison).
 
-Two lanes: the device lane runs one predictor unit at a time (``DEVICE_STAGES``: one GPU serialises them
-anyway), the CPU lane up to ``cpu_workers`` other units at once; each lane starts its ready units in
-submission order. Units are started only from the thread that drives the scheduler (the one that calls
+Two lanes: the device lane runs the predictor units (``DEVICE_STAGES``), ``DEVICE_SLOTS`` = 2 at once, so
+that one unit reads its views or stores its prediction while the other's predictor call runs; the calls
+themselves stay one at a time (``RunContext.predict_lock``: one GPU serialises them anyway). The CPU lane runs
+up to ``cpu_workers`` other units at once. Each lane starts its ready units in submission order. Units are started only from the thread that drives the scheduler (the one that calls
 ``submit`` / ``result``), so a Prefect flow can submit its tasks from its own thread; a *launcher*
 ``launch(stage, fn, args) -> concurrent.futures.Future`` starts one unit (threads here, Prefect tasks in
 ``flows/reconstruct.py``). Outputs do not depend on the schedule: each unit is a pure function of its inputs.
@@ -26,6 +27,7 @@ from typing import Any, Callable
 
 Launch = Callable[[str, Callable, tuple], Future]
 DEVICE_STAGES = frozenset({"predict", "joint"})
+DEVICE_SLOTS = 2
 
 
 @dataclass(eq=False)
@@ -37,6 +39,7 @@ class Node:
     args: tuple
     seq: int
     deps: list["Node"] = field(default_factory=list)
+    rank: tuple = ()  # the lane's order: (place, seq)
     done: bool = False
     value: Any = None
     error: BaseException | None = None
@@ -78,7 +81,7 @@ class Scheduler:
     def __init__(self, launch: Launch, cpu_workers: int, barrier: bool = False,
                  progress: Callable[[str, int, int], None] | None = None):
         self._launch, self._cpu_workers, self._barrier, self._progress = launch, max(1, cpu_workers), barrier, progress
-        self._ready: dict[bool, list] = {True: [], False: []}  # device lane?, heap of (seq, node)
+        self._ready: dict[bool, list] = {True: [], False: []}  # device lane?, heap of (rank, node)
         self._running = {True: 0, False: 0}
         self._waiting: list[Node] = []
         self._nodes: list[Node] = []
@@ -88,9 +91,11 @@ class Scheduler:
         self._failed: Node | None = None
         self._seq = 0
 
-    def submit(self, stage: str, fn: Callable, *args) -> Node:
-        """Submit unit ``fn(*args)`` of ``stage`` (Node arguments are replaced by their results)."""
-        node = Node(stage, fn, args, self._seq, _deps_of(args))
+    def submit(self, stage: str, fn: Callable, *args, after: Node | None = None) -> Node:
+        """Submit unit ``fn(*args)`` of ``stage`` (Node arguments are replaced by their results). Its lane
+        starts ready units in submission order, or, with ``after``, right after that unit's place."""
+        rank = (after.rank[0] if after else self._seq, self._seq)
+        node = Node(stage, fn, args, self._seq, _deps_of(args), rank=rank)
         self._seq += 1
         self._counts.setdefault(stage, [0, 0])[1] += 1
         self._waiting.append(node)
@@ -123,13 +128,13 @@ class Scheduler:
         still = []
         for node in self._waiting:
             if all(d.done and d.error is None for d in node.deps):
-                heapq.heappush(self._ready[node.stage in DEVICE_STAGES], (node.seq, node))
+                heapq.heappush(self._ready[node.stage in DEVICE_STAGES], (node.rank, node))
             else:
                 still.append(node)
         self._waiting = still
         if self._failed is not None:
             return
-        for device, limit in ((True, 1), (False, self._cpu_workers)):
+        for device, limit in ((True, DEVICE_SLOTS), (False, self._cpu_workers)):
             heap = self._ready[device]
             while heap and self._running[device] < limit:
                 _, node = heapq.heappop(heap)

@@ -11,27 +11,37 @@ from rigor.config import load_config
 from rigor.errors import CaptureError
 from rigor.pipeline.prepare import prepare_run
 from rigor.pipeline.run import run_recipe
-from rigor.pipeline.schedule import Scheduler, thread_launcher
+from rigor.pipeline.schedule import DEVICE_SLOTS, Scheduler, thread_launcher
 
 TINY = {"render.width_px": 128, "render.height_px": 96, "predictor.simulated.process_width_px": 84,
         "predictor.simulated.process_height_px": 56, "predictor.kind": "simulated", "masker.kind": "oracle"}
 
 
 class Recorder:
-    """Units that sleep ``dt`` and record (stage, start, end); ``busy`` counts device units running at once."""
+    """Units that sleep ``dt`` and record (stage, start, end); a device unit sleeps ``dt`` outside and ``dt``
+    inside the one predictor lock, like predict_views, and ``device_max`` counts predictor calls at once."""
 
     def __init__(self):
-        self.spans, self.lock, self.device_now, self.device_max = [], threading.Lock(), 0, 0
+        self.spans, self.lock, self.predictor_lock = [], threading.Lock(), threading.Lock()
+        self.device_now = self.device_max = self.units_now = self.units_max = 0
 
     def unit(self, stage, dt=0.05, device=False):
         def fn(*inputs):
-            with self.lock:
-                self.device_now += device
-                self.device_max = max(self.device_max, self.device_now)
             t0 = time.perf_counter()
-            time.sleep(dt)
             with self.lock:
-                self.device_now -= device
+                self.units_now += device
+                self.units_max = max(self.units_max, self.units_now)
+            time.sleep(dt)
+            if device:
+                with self.predictor_lock:
+                    with self.lock:
+                        self.device_now += 1
+                        self.device_max = max(self.device_max, self.device_now)
+                    time.sleep(dt)
+                    with self.lock:
+                        self.device_now -= 1
+            with self.lock:
+                self.units_now -= device
                 self.spans.append((stage, t0, time.perf_counter()))
             return (stage, inputs)
         return fn
@@ -40,7 +50,7 @@ class Recorder:
 def run_toy(barrier: bool) -> Recorder:
     """Three renders -> three predictions (device lane) -> one align per prediction."""
     rec = Recorder()
-    launch, close = thread_launcher(3)
+    launch, close = thread_launcher(4)
     s = Scheduler(launch, cpu_workers=2, barrier=barrier)
     renders = [s.submit("render", rec.unit("render"), c) for c in range(3)]
     s.barrier()
@@ -62,7 +72,8 @@ def test_pipelined_overlaps_stages_and_barrier_does_not():
     piped, barrier = run_toy(barrier=False), run_toy(barrier=True)
     assert overlaps(piped, "align", "predict")  # align of block k while block k+1 is predicted
     assert not overlaps(barrier, "align", "predict") and not overlaps(barrier, "render", "predict")
-    assert piped.device_max == barrier.device_max == 1  # one predictor unit at a time
+    assert piped.device_max == barrier.device_max == 1  # one predictor call at a time
+    assert piped.units_max == DEVICE_SLOTS  # the next unit reads its views meanwhile
 
 
 def test_first_failure_is_raised_and_dependents_never_start():
@@ -93,3 +104,16 @@ def test_pipelined_and_barrier_runs_write_the_same_bytes(small_capture, tmp_path
         a = (outs["barrier"] / "reconstruction" / name).read_bytes()
         assert a == (outs["pipelined"] / "reconstruction" / name).read_bytes(), name
     assert (outs["barrier"] / "eval" / "metrics.json").read_bytes() == (outs["pipelined"] / "eval" / "metrics.json").read_bytes()
+
+
+def test_after_puts_a_unit_right_behind_another_in_its_lane():
+    rec = Recorder()
+    launch, close = thread_launcher(4)
+    s = Scheduler(launch, cpu_workers=1)
+    preds = [s.submit("predict", rec.unit(f"p{i}", 0.02, device=True)) for i in range(4)]
+    joint = s.submit("joint", rec.unit("j", 0.02, device=True), after=preds[0])  # submitted last
+    s.wait_all()
+    close()
+    order = [name for name, t0, _ in sorted(rec.spans, key=lambda x: x[1])]
+    assert order.index("j") < order.index("p2") and order.index("j") < order.index("p3"), order
+    assert s.result(joint) == ("j", ())
