@@ -114,3 +114,13 @@ def ref_loops_accepted(out) -> int:
     import json
 
     return json.loads((out / "reconstruction" / "summary.json").read_text())["loops_accepted"]
+
+
+def test_barrier_schedule_writes_the_same_bytes_as_the_pipelined_one(reference, tmp_path):
+    """The reference run is pipelined (the default); the loop capture verifies loops (joint + verify units)."""
+    out = tmp_path / "barrier"
+    run_direct(loop_capture(), out, small_config(**{"schedule.mode": "barrier"}))
+    assert_same_outputs(reference, out)
+    for name in ("loops.csv", "rig_repair.csv", "summary.json"):
+        assert (out / "reconstruction" / name).read_bytes() == (reference / "reconstruction" / name).read_bytes()
+    assert any(u.stage == "verify" for u in runlog.load(out).units)
