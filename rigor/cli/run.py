@@ -13,7 +13,7 @@ from rigor.cli.options import add_config_args, config_from_args
 from rigor.cli.progress import progress
 from rigor.errors import ConfigError, RigorError
 from rigor.io.bag import is_bag_dir
-from rigor.io.readers import open_capture
+from rigor.io.readers import has_ground_truth
 
 STITCHED_DIR = "capture"
 
@@ -64,7 +64,7 @@ def run(args) -> int:
         if args.calib is not None or args.device_mask or args.rate_hz is not None:
             raise ConfigError(f"{path}: --calib, --device-mask and --rate-hz are for ROS 2 bag folders "
                               "(with metadata.yaml)")
-        cfg = config_from_args(args, open_capture(path).ground_truth is not None)
+        cfg = config_from_args(args, has_ground_truth(args.capture))  # a video is not decoded here
         capture = args.capture
     with progress():
         result = reconstruct(capture, args.out, cfg, args.store, args.force, args.no_flow)

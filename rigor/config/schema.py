@@ -7,6 +7,7 @@ from pydantic import Field
 from rigor.config.backends import DescriptorConfig, MaskerConfig, PredictorConfig
 from rigor.config.base import Section
 from rigor.config.capture_in import BagConfig, LevelConfig, StitchConfig
+from rigor.config.schedule import ScheduleConfig
 from rigor.config.stages import (AlignConfig, BlocksConfig, FusionConfig, GraphConfig, RenderConfig,
                                  RepairConfig, RetrievalConfig, VerifyConfig)
 
@@ -27,3 +28,5 @@ class RigorConfig(Section):
     bag: BagConfig = Field(default_factory=BagConfig, description="reading a ROS 2 bag of the dual-fisheye rig")
     stitch: StitchConfig = Field(default_factory=StitchConfig, description="fisheye pair -> equirect")
     level: LevelConfig = Field(default_factory=LevelConfig, description="IMU levelling of the equirect")
+    schedule: ScheduleConfig = Field(default_factory=ScheduleConfig, description="when units run (never what "
+                                     "they compute)")
