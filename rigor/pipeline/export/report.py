@@ -83,7 +83,7 @@ def img(png: bytes, alt: str, cls: str = "fig") -> str:
 def loop_card_html(c: LoopCard) -> str:
     """Both panoramas' four views side by side, with score, shift and the decision's reason."""
     verdict = "accepted" if c.accepted else "rejected"
-    strip = lambda v: img(encode_png(np.concatenate(list(v), axis=1)), f"panorama views", "views")  # noqa: E731
+    strip = lambda v: img(encode_png(np.concatenate(list(v), axis=1)), "panorama views", "views")  # noqa: E731
     return (f"<div class='card {verdict}'><b>panorama {c.pano_a} ↔ {c.pano_b}: {verdict}</b> — score "
             f"{c.score:.3f}, shift {c.shift} view(s); {html.escape(c.reason or '-')}<br>"
             f"<span class='lbl'>{c.pano_a}</span>{strip(c.views_a)}<br>"
