@@ -112,7 +112,10 @@ def test_keys_equal_the_hand_kept_ones_of_earlier_stores(preset):
     cfg = load_config(preset)
 
     def js(section):
-        return getattr(cfg, section).model_dump(mode="json")
+        d = getattr(cfg, section).model_dump(mode="json")
+        if section == "predictor":  # added since, and never in a key (NOT_IN_KEY): earlier stores stay valid
+            d["simulated"].pop("latency_s_per_view")
+        return d
 
     backend = {"kind": "x"}
     old = {"render": make_key("render", "1", {"render": js("render"), "masker": js("masker")}, backend, INPUTS),
