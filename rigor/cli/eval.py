@@ -17,6 +17,8 @@ def add_parser(sub) -> None:
     p.add_argument("--ignore-before-s", type=float, help="GT samples before this absolute time are not "
                    "evaluated (Hilti challenge: 10005)")
     p.add_argument("--no-icp", action="store_true", help="keep the trajectory Sim(3); no ICP proposal")
+    p.add_argument("--localization", action="store_true", help="also score RUN_DIR/localization/ (frames_map.tum, "
+                   "else trajectory_map.tum) against the GT in the floor-plan frame: no alignment, x and y")
     p.set_defaults(func=run)
 
 
@@ -29,8 +31,9 @@ def _fmt(x) -> str:
 def format_table(m: dict) -> str:
     """Compact two-column table of the contract keys and the selected registration."""
     keys = ["ate_rmse_m", "ate_sim3_rmse_m", "scale", "rpe10_rmse_m", "coverage", "cd_m", "precision_25",
-            "recall_25", "fscore_25", "n_panoramas", "n_loops_candidates", "n_loops_accepted", "n_repairs_applied"]
-    rows = [(k, _fmt(m.get(k))) for k in keys]
+            "recall_25", "fscore_25", "coverage_strict", "score_slam", "score_localization",
+            "localization_xy_rmse_m", "n_panoramas", "n_loops_candidates", "n_loops_accepted", "n_repairs_applied"]
+    rows = [(k, _fmt(m.get(k))) for k in keys if k in m]
     if m.get("registration"):
         rows.append(("registration", m["registration"]["selected"]))
     w = max(len(k) for k, _ in rows)
@@ -44,8 +47,9 @@ def run(args) -> int:
     cfg = EvalConfig.model_validate({"association": {"ignore_before_s": args.ignore_before_s},
                                      "icp": {"enabled": not args.no_icp}})
     metrics = evaluate_run(args.run_dir, args.gt_trajectory, args.gt_cloud, args.floorplan,
-                           args.floorplan_resolution_m, args.floor_z, args.ceiling_z, cfg)
+                           args.floorplan_resolution_m, args.floor_z, args.ceiling_z, cfg,
+                           localization=args.localization)
     path = write_metrics(args.run_dir, metrics)
     print(format_table(to_strict_json(metrics.to_json())))
-    print(f"wrote {path}")
+    print(f"wrote {path}" + (" and errors.csv" if (path.parent / "errors.csv").exists() else ""))
     return 0

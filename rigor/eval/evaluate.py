@@ -21,6 +21,7 @@ from rigor.eval.cloud_metrics import CloudMetrics, cloud_metrics
 from rigor.eval.config import EvalConfig, EvalError
 from rigor.eval.registration import Registration, register_cloud
 from rigor.eval.roi import Roi, build_roi, read_floorplan
+from rigor.eval.run_scores import RunScore, localization_score, slam_score, write_errors_csv
 from rigor.eval.trajectory import TrajectoryMetrics, trajectory_metrics
 from rigor.io.ply import read_ply
 from rigor.io.tum import read_tum
@@ -44,6 +45,8 @@ class Metrics:
     roi: Roi | None = None
     n_points_pred_total: int | None = None
     n_points_gt_total: int | None = None
+    slam: RunScore | None = None
+    localization: RunScore | None = None
 
     def to_json(self) -> dict:
         """Flat contract keys first (architecture §7), then the detailed reports."""
@@ -53,8 +56,16 @@ class Metrics:
         out.update({k: c.get(k) for k in ("cd_m", "precision_25", "recall_25", "fscore_25")})
         out.update({"n_panoramas": self.n_panoramas, "n_loops_candidates": self.n_loops_candidates,
                     "n_loops_accepted": self.n_loops_accepted, "n_repairs_applied": self.n_repairs_applied})
+        out["coverage_strict"] = self.slam.score.coverage_strict if self.slam else None
+        out["score_slam"] = self.slam.score.score if self.slam else None
+        if self.localization:
+            out["score_localization"] = self.localization.score.score
+            out["localization_xy_rmse_m"] = self.localization.score.rmse_m
         out.update({k: v for k, v in c.items() if k not in out})
         out["trajectory"] = t
+        out["benchmark_slam"] = self.slam.to_json() if self.slam else None
+        if self.localization:
+            out["benchmark_localization"] = self.localization.to_json()
         out["registration"] = self.registration.to_json() if self.registration else None
         out["roi"] = self.roi.to_json() if self.roi else None
         out["n_points_pred_total"] = self.n_points_pred_total
@@ -89,12 +100,14 @@ def _cloud(path: Path, what: str) -> np.ndarray:
 def evaluate_run(run_dir: str | Path, gt_trajectory: str | Path, gt_cloud: str | Path | None = None,
                  floorplan: str | Path | None = None, floorplan_resolution_m: float = 0.01,
                  floor_z_m: float | None = None, ceiling_z_m: float | None = None,
-                 config: EvalConfig | None = None) -> Metrics:
+                 config: EvalConfig | None = None, localization: bool = False) -> Metrics:
     """Evaluate ``run_dir`` against a GT TUM trajectory and optionally a GT PLY cloud (GT frame, metres).
 
     With a floor plan (PNG, 0 = wall, ``floorplan_resolution_m`` per pixel, bottom-left = world (0, 0)) or
     explicit heights, both clouds are cropped to the ROI after registration. Raises :class:`RigorError`
     subclasses on bad input, and :class:`EvalError` when a GT cloud is given but coverage < ``min_coverage``.
+    Beside the paper's metrics, the benchmark's SLAM score (``rigor.eval.run_scores``) and, with
+    ``localization``, its localization score of ``RUN_DIR/localization/``.
     """
     cfg = config or EvalConfig()
     rec = Path(run_dir) / "reconstruction"
@@ -104,8 +117,11 @@ def evaluate_run(run_dir: str | Path, gt_trajectory: str | Path, gt_cloud: str |
     traj = trajectory_metrics(assoc, cfg.trajectory)
     loops = count_true(rec / "loops.csv", "accepted")
     repairs = count_true(rec / "rig_repair.csv", "applied")
+    ignore = cfg.association.ignore_before_s
     base = dict(trajectory=traj, n_panoramas=len(est), n_loops_candidates=loops[0] if loops else None,
-                n_loops_accepted=loops[1] if loops else None, n_repairs_applied=repairs[1] if repairs else None)
+                n_loops_accepted=loops[1] if loops else None, n_repairs_applied=repairs[1] if repairs else None,
+                slam=slam_score(Path(run_dir), gt, ignore),
+                localization=localization_score(Path(run_dir), gt, ignore) if localization else None)
     if gt_cloud is None:
         if floorplan is not None:
             raise EvalError("--floorplan needs --gt-cloud (the ROI crops both clouds)")
@@ -143,9 +159,13 @@ def to_strict_json(x):
 
 
 def write_metrics(run_dir: str | Path, metrics: Metrics) -> Path:
-    """Write ``RUN_DIR/eval/metrics.json`` atomically (temporary file, fsync, replace); returns its path."""
+    """Write ``RUN_DIR/eval/metrics.json`` atomically (temporary file, fsync, replace) and the per-pose
+    benchmark errors to ``RUN_DIR/eval/errors.csv``; returns the metrics' path."""
     out = Path(run_dir) / "eval"
     out.mkdir(parents=True, exist_ok=True)
+    scores = [s for s in (metrics.slam, metrics.localization) if s is not None]
+    if scores:
+        write_errors_csv(out / "errors.csv", *scores)
     path = out / "metrics.json"
     tmp = out / f".metrics.json.{os.getpid()}.tmp"
     with open(tmp, "w") as f:

@@ -31,7 +31,8 @@ def read_video(video: str | os.PathLike, *, rate_hz: float = 3.0,
                frames_dir: str | os.PathLike | None = None) -> Capture:
     """Sample ``video`` at ``rate_hz``; frames go to ``frames_dir/frame_{k:06d}.png`` (k = frame number).
 
-    Returns a Capture with ``source='video'``, ``root = frames_dir`` and ``Panorama.frame_index = k``.
+    Returns a Capture with ``source='video'``, ``root = frames_dir``, ``Panorama.frame_index = k`` and every
+    frame's stream timestamp in ``frame_timestamps_s``.
     Raises :class:`CaptureError` for an unreadable video, a non-2:1 frame size, non-increasing stream
     timestamps or fewer than two sampled frames.
     """
@@ -46,7 +47,7 @@ def read_video(video: str | os.PathLike, *, rate_hz: float = 3.0,
         w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         if w != 2 * h or h <= 0:
             raise CaptureError(f"{video}: frame size {w}x{h} is not a 2:1 equirect (width must be exactly 2 x height)")
-        panos = _sample(cap, video, out, 1.0 / float(rate_hz), (w, h))
+        panos, frame_times = _sample(cap, video, out, 1.0 / float(rate_hz), (w, h))
     finally:
         cap.release()
     if len(panos) < 2:
@@ -54,11 +55,15 @@ def read_video(video: str | os.PathLike, *, rate_hz: float = 3.0,
         raise CaptureError(f"{video}: {what} at {rate_hz} Hz; a capture needs at least 2 panoramas "
                            "(use a longer video or a higher rate_hz)")
     log.info("video %s: %d panoramas at %.2f Hz -> %s", video, len(panos), rate_hz, out)
-    return Capture(root=str(out), source="video", video=str(video), equirect_size=(w, h), panoramas=tuple(panos))
+    return Capture(root=str(out), source="video", video=str(video), equirect_size=(w, h), panoramas=tuple(panos),
+                   frame_timestamps_s=tuple(frame_times))
 
 
-def _sample(cap: cv2.VideoCapture, video: Path, out: Path, period_s: float, size: tuple[int, int]) -> list[Panorama]:
+def _sample(cap: cv2.VideoCapture, video: Path, out: Path, period_s: float,
+            size: tuple[int, int]) -> tuple[list[Panorama], list[float]]:
+    """The sampled panoramas and the stream timestamp of every frame (frames.tum has a row for each)."""
     panos: list[Panorama] = []
+    frame_times: list[float] = []
     next_t: float | None = None
     prev_t = -math.inf
     k = -1
@@ -71,6 +76,7 @@ def _sample(cap: cv2.VideoCapture, video: Path, out: Path, period_s: float, size
             raise CaptureError(f"{video}: stream timestamps do not increase at frame {k} "
                                f"({t:.6f} s after {prev_t:.6f} s); re-mux the video or extract frames yourself")
         prev_t = t
+        frame_times.append(t)
         if next_t is None:
             next_t = t
         if t + _EPS_S < next_t:
@@ -85,4 +91,4 @@ def _sample(cap: cv2.VideoCapture, video: Path, out: Path, period_s: float, size
         name = f"frame_{k:06d}.png"
         write_image(out / name, bgr[..., ::-1] if bgr.ndim == 3 else bgr)
         panos.append(Panorama(index=len(panos), timestamp_s=t, file=name, frame_index=k))
-    return panos
+    return panos, frame_times

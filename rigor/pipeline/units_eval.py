@@ -15,8 +15,8 @@ from rigor.pipeline.stage_keys import StageDecl, unit_key
 
 log = logging.getLogger(__name__)
 # Reads no RigorConfig section: its parameters (floor plan, resolution) come from the capture's ground truth.
-EVALUATE = StageDecl("1", (), __name__ + ".EVALUATE")
-RUN_FILES = ("trajectory.tum", "reconstruction.ply", "loops.csv", "rig_repair.csv")
+EVALUATE = StageDecl("2", (), __name__ + ".EVALUATE")
+RUN_FILES = ("trajectory.tum", "frames.tum", "reconstruction.ply", "loops.csv", "rig_repair.csv")
 
 
 def file_digest(path: Path) -> str:

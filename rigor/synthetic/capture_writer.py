@@ -9,6 +9,9 @@ Layout (see ``rigor.io.capture``)::
     OUT/gt/masks/{index:06d}.png           uint8, 255 = person
     OUT/gt/cloud.ply                      static surfaces seen from the walk (rigor.synthetic.gtcloud)
 
+A TUM walk denser than ``rate_hz`` (the Hilti GT at 30 Hz) also puts its own timestamps within the walk's
+span into ``capture.json`` as ``frame_timestamps_s`` (the camera frames a pose is wanted for: frames.tum).
+
 Everything is written into a hidden sibling folder and renamed into place at the end, so a failed or
 interrupted run never leaves a half capture behind. Same arguments and seed -> byte-identical files.
 """
@@ -32,7 +35,7 @@ from rigor.synthetic.gtcloud import SeenVoxels, gt_cloud
 from rigor.synthetic.loopworld import loop_world_params
 from rigor.synthetic.raycast import Renderer, equirect_dirs_flat, rotate_dirs
 from rigor.synthetic.tours import tour_walk
-from rigor.synthetic.trajectories import Walk, loop_walk, tum_walk
+from rigor.synthetic.trajectories import Walk, loop_walk, tum_frame_times, tum_walk
 from rigor.synthetic.worlds import world_from_params
 
 log = logging.getLogger(__name__)
@@ -155,8 +158,10 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
         write_ply(tmp / "gt/cloud.ply", pts, cols)
         gt = GroundTruth(trajectory="gt/trajectory.tum", cloud="gt/cloud.ply", depth_dir="gt/depth",
                          mask_dir="gt/masks", world=params)
+        frames = tum_frame_times(trajectory_tum, walk, rate_hz) if trajectory_tum else None
         capture = Capture(root=str(out), source="synthetic", equirect_size=(width, height),
-                          panoramas=tuple(panos), ground_truth=gt)
+                          panoramas=tuple(panos), ground_truth=gt,
+                          frame_timestamps_s=None if frames is None else tuple(float(x) for x in frames))
         capture.save(tmp / "capture.json")
         if out.is_dir():
             check_out_dir(out)

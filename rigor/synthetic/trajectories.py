@@ -115,3 +115,14 @@ def tum_walk(path: str | Path, rate_hz: float, n_panoramas: int | None = None,
         idx[: np.argmax(moving)] = np.argmax(moving)
         heading = heading[idx]
     return Walk(ts, poses_from_positions(pos, heading))
+
+
+def tum_frame_times(path: str | Path, walk: Walk, rate_hz: float) -> np.ndarray | None:
+    """The TUM file's own timestamps (s) that fall within half a panorama interval of ``walk``'s span, when
+    the file is denser than ``rate_hz`` (e.g. 30 Hz camera frames under a 3 Hz walk); else None."""
+    t = read_tum(path).timestamps_s
+    if len(t) < 2 or np.median(np.diff(t)) >= 1.0 / rate_hz:
+        return None
+    half = 0.5 / rate_hz
+    keep = (t >= walk.timestamps_s[0] - half) & (t <= walk.timestamps_s[-1] + half)
+    return t[keep].copy()

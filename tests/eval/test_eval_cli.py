@@ -101,3 +101,35 @@ def test_low_coverage_refuses_geometry_and_keeps_old_metrics(setup, capsys):
     rc = main(["eval", str(run), "--gt-trajectory", str(gt / "trajectory.tum"), "--gt-cloud", str(gt / "cloud.ply")])
     assert rc == 2 and "coverage" in capsys.readouterr().err
     assert (run / "eval" / "metrics.json").read_bytes() == before
+
+
+def test_benchmark_scores_and_errors_csv(setup):
+    """frames.tum is scored when present (strict 10 ms coverage); --localization scores localization/
+    without alignment; eval/errors.csv holds one row per GT pose."""
+    run, gt, walk = setup
+    assert main(["eval", str(run), "--gt-trajectory", str(gt / "trajectory.tum")]) == 0
+    m = json.loads((run / "eval" / "metrics.json").read_text())
+    assert m["benchmark_slam"]["source"] == "reconstruction/trajectory.tum" and m["coverage_strict"] == 1.0
+    assert 0 < m["score_slam"] < 100                                 # the 1.25 scale is not corrected
+    rigid = Sim3(1.0, S_REC_GT.R, S_REC_GT.t)
+    write_tum(run / "reconstruction" / "frames.tum", Trajectory(walk.timestamps_s, rigid.apply_pose(walk.poses)))
+    loc = run / "localization"
+    loc.mkdir()
+    shifted = walk.poses.copy()
+    shifted[:, :3, 3] += [0.3, 0.4, 2.0]                             # 0.5 m in x-y, 2 m in z (not scored)
+    write_tum(loc / "trajectory_map.tum", Trajectory(walk.timestamps_s, shifted))
+    assert main(["eval", str(run), "--gt-trajectory", str(gt / "trajectory.tum"), "--localization"]) == 0
+    m = json.loads((run / "eval" / "metrics.json").read_text())
+    assert m["benchmark_slam"]["source"] == "reconstruction/frames.tum" and m["score_slam"] == pytest.approx(100.0)
+    assert m["benchmark_localization"]["source"] == "localization/trajectory_map.tum"
+    assert m["score_localization"] == pytest.approx(100.0 * np.exp(-0.4605 * 0.5), rel=1e-4)
+    with open(run / "eval" / "errors.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(walk) and float(rows[7]["localization_error_m"]) == pytest.approx(0.5)
+    assert float(rows[7]["slam_error_m"]) < 1e-6
+
+
+def test_localization_without_files_is_one_line(setup, capsys):
+    run, gt, _ = setup
+    assert main(["eval", str(run), "--gt-trajectory", str(gt / "trajectory.tum"), "--localization"]) == 2
+    assert "rigor localize" in capsys.readouterr().err

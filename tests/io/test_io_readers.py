@@ -253,6 +253,7 @@ def test_video_sampled_by_stream_time(tmp_path, ext, fourcc):
     # 10 fps, grid 0, 1/3, 2/3, 1: first frames at or after each grid point
     assert [p.frame_index for p in cap.panoramas] == [0, 4, 7, 10]
     np.testing.assert_allclose(cap.timestamps(), [0.0, 0.4, 0.7, 1.0], atol=1e-6)
+    np.testing.assert_allclose(cap.frame_timestamps_s, np.arange(12) / 10.0, atol=1e-6)  # every frame: frames.tum
     from rigor.io.images import read_image
     img = read_image(cap.path_of(cap.panoramas[1]))
     assert abs(int(img[0, 0, 2]) - 80) <= 8 and abs(int(img[0, 0, 0]) - 175) <= 8  # RGB of BGR (80, 0, 175)

@@ -21,6 +21,7 @@ from rigor.geometry.views import N_VIEWS, view_rotations
 from rigor.io.capture import Capture
 from rigor.io.tum import Trajectory, read_tum, write_tum
 from rigor.method.blocks import Block, owner_of_view
+from rigor.pipeline.export.frames import write_frames_tum
 from rigor.method.graph import LoopDecision
 from rigor.method.loops.retrieval import LoopCandidate
 from rigor.pipeline.payloads import VerifiedLoop
@@ -49,11 +50,13 @@ def panorama_poses(T_views: np.ndarray) -> np.ndarray:
 
 
 def write_pose_files(out: Path, capture: Capture, T_views: np.ndarray, K_views: np.ndarray, suffix: str = "") -> None:
-    """trajectory{suffix}.tum from ``T_views`` (4P, 4, 4) world view poses; without ``suffix`` also views.tum,
+    """trajectory{suffix}.tum and frames{suffix}.tum (every source frame, :mod:`.frames`) from ``T_views`` (4P, 4, 4) world view poses; without ``suffix`` also views.tum,
     views.csv, camera_poses.txt and intrinsic.txt (``K_views`` (4P, 3, 3), pixels at prediction size)."""
     ts = capture.timestamps()
-    write_tum(out / f"trajectory{suffix}.tum", Trajectory(ts, panorama_poses(T_views)),
+    T_pano = panorama_poses(T_views)
+    write_tum(out / f"trajectory{suffix}.tum", Trajectory(ts, T_pano),
               header="timestamp tx ty tz qx qy qz qw  (rig centre + base orientation, T_world_pano)")
+    write_frames_tum(out / f"frames{suffix}.tum", capture, T_pano)
     if suffix:
         return
     write_tum(out / "views.tum", Trajectory(np.repeat(ts, N_VIEWS), T_views),
