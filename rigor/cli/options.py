@@ -21,6 +21,8 @@ def add_config_args(p, preset_default: str = "paper", preset_help: str = "named 
     p.add_argument("--static-mask", help="equirect device mask PNG (nonzero = suppress)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config field, e.g. --set verify.scale_max=1.3 (YAML value)")
+    p.add_argument("--camera-height-m", type=float, help="camera height above the floor (m): scale a non-metric "
+                   "predictor's walk from the floor plane below it (config scale.camera_height_m)")
     p.add_argument("--store", help="artifact store URL (default OUT/artifacts); share it between runs/workers")
     p.add_argument("--force", action="store_true", help="allow an output directory of another capture")
     p.add_argument("--no-flow", action="store_true", help="run the stages directly, without Prefect")
@@ -43,6 +45,8 @@ def config_from_args(args, synthetic: bool) -> RigorConfig:
     over["masker.kind"] = args.masker or ("oracle" if synthetic else "none")
     if args.static_mask:
         over["masker.static_mask"] = args.static_mask
+    if getattr(args, "camera_height_m", None) is not None:
+        over["scale.camera_height_m"] = args.camera_height_m
     return load_config(args.preset, args.config, over)
 
 

@@ -7,7 +7,7 @@ from pydantic import Field
 from rigor.config.backends import DescriptorConfig, MaskerConfig, PredictorConfig
 from rigor.config.base import Section
 from rigor.config.stages import (AlignConfig, BlocksConfig, FusionConfig, GraphConfig, RenderConfig,
-                                 RepairConfig, RetrievalConfig, VerifyConfig)
+                                 RepairConfig, RetrievalConfig, ScaleConfig, VerifyConfig)
 
 
 class RigorConfig(Section):
@@ -22,4 +22,5 @@ class RigorConfig(Section):
     retrieval: RetrievalConfig = Field(default_factory=RetrievalConfig, description="loop retrieval")
     verify: VerifyConfig = Field(default_factory=VerifyConfig, description="loop verification")
     graph: GraphConfig = Field(default_factory=GraphConfig, description="Sim(3) pose graph")
+    scale: ScaleConfig = Field(default_factory=ScaleConfig, description="metric scale from the camera height")
     fusion: FusionConfig = Field(default_factory=FusionConfig, description="owner-point fusion")

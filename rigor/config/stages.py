@@ -199,3 +199,24 @@ class FusionConfig(Section):
     cleanup_voxel_m: float = Field(0.05, gt=0, description="occupancy cleanup voxel")
     cleanup_min_points: int = Field(2, ge=1, description="points a voxel needs")
     cleanup_min_neighbors: int = Field(3, ge=1, description="occupied voxels in the 3x3x3 neighbourhood (incl. itself)")
+
+
+class ScaleConfig(Section):
+    """Metric scale from the camera height above the floor (rigor.method.scale); off unless set."""
+
+    camera_height_m: float | None = Field(None, gt=0, description="height of the camera centre above the floor "
+                                          "(m); set it for a non-metric predictor: the walk is scaled so its "
+                                          "cameras stand this high over the fitted floor, before fusion. None = off")
+    stride_px: int = Field(2, ge=1, description="pixel stride of the depth samples each owned view contributes")
+    min_down_angle_deg: float = Field(20.0, gt=0, lt=90, description="floor candidates: rays at least this far "
+                                      "below the horizon from their camera")
+    max_tilt_deg: float = Field(15.0, gt=0, lt=90, description="largest angle between a floor normal and down")
+    inlier_ratio: float = Field(0.04, gt=0, le=0.5, description="inlier distance = ratio x the candidates' "
+                                "90th-percentile drop below their cameras (about the camera height)")
+    drop_band: float = Field(0.3, gt=0, lt=1, description="fit only candidates whose drop is at least (1 - band) "
+                             "x that percentile (the floor is the lowest surface)")
+    ransac_iterations: int = Field(200, ge=1, description="RANSAC plane hypotheses per block")
+    min_floor_points: int = Field(100, ge=3, description="inliers a block's floor needs")
+    min_inlier_fraction: float = Field(0.3, ge=0, le=1, description="and this fraction of the fitted candidates")
+    min_blocks: int = Field(1, ge=1, description="blocks that must find a floor, else an error")
+    seed: int = Field(11, description="base seed of the per-block RANSAC")

@@ -15,6 +15,7 @@ from rigor.pipeline.export import collect_results, export_outputs, write_run_rep
 from rigor.pipeline.prepare import record_backends
 from rigor.pipeline.units_back import align, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
+from rigor.pipeline.units_scale import scale
 from rigor.pipeline.units_front import blocks_of, n_chunks, predict_block, render_chunk
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
 
@@ -50,7 +51,7 @@ def run_recipe(ctx: RunContext, mapper: Mapper | None = None) -> dict:
 
 
 def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
-    """The recipe: render, predict, align, repair, [describe, retrieve, joint, verify], graph, fuse, then
+    """The recipe: render, predict, align, repair, [describe, retrieve, joint, verify], graph, [scale], fuse, then
     export from the typed results and evaluate (report.html rewritten with the metrics)."""
     blocks = blocks_of(ctx)
     render_refs = mapper("render", partial(render_chunk, ctx), [(c,) for c in range(n_chunks(ctx))])
@@ -65,6 +66,8 @@ def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
         joint_refs = mapper("joint", partial(joint_predict, ctx), [(j, render_refs) for j in jobs])
         verify_refs = mapper("verify", partial(verify, ctx), [(j, r, pred_refs) for j, r in zip(jobs, joint_refs)])
     graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs)])[0]
+    if ctx.cfg.scale.camera_height_m is not None:  # metric scale from the floor, before fusion
+        graph_ref = mapper("scale", partial(scale, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
     fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
     results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
     report = export_outputs(ctx, results)
