@@ -112,3 +112,19 @@ def test_clouds_read_back_with_their_libraries(dense_walk_run, tmp_path, fmt):
         np.testing.assert_allclose(las.header.offsets, np.floor(pts.min(0)))
         np.testing.assert_allclose(xyz, pts, atol=0.0005 + 1e-9)        # millimetre grid
     np.testing.assert_array_equal(rgb, cols)
+
+
+def test_views_are_re_rendered_when_the_store_is_gone(dense_walk_run, tmp_path):
+    import shutil
+
+    run, _ = dense_walk_run
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy, ignore=shutil.ignore_patterns("artifacts"))
+    doc = json.loads((copy / "run.json").read_text())
+    doc["store"] = str(tmp_path / "no-store")
+    (copy / "run.json").write_text(json.dumps(doc))
+    out = tmp_path / "ns"
+    assert main(["export", str(copy), "--format", "nerfstudio", "--out", str(out), "--max-points", "100"]) == 0
+    frames = json.loads((out / "transforms.json").read_text())["frames"]
+    assert all((out / f["file_path"]).is_file() and "mask_path" not in f for f in frames)
+    assert not (out / "masks").exists()
