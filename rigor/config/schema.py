@@ -9,7 +9,7 @@ from rigor.config.base import Section
 from rigor.config.capture_in import BagConfig, LevelConfig, StitchConfig
 from rigor.config.schedule import ScheduleConfig
 from rigor.config.stages import (AlignConfig, BlocksConfig, FusionConfig, GraphConfig, RenderConfig,
-                                 RepairConfig, RetrievalConfig, VerifyConfig)
+                                 RepairConfig, RetrievalConfig, ScaleConfig, VerifyConfig)
 
 
 class RigorConfig(Section):
@@ -24,6 +24,7 @@ class RigorConfig(Section):
     retrieval: RetrievalConfig = Field(default_factory=RetrievalConfig, description="loop retrieval")
     verify: VerifyConfig = Field(default_factory=VerifyConfig, description="loop verification")
     graph: GraphConfig = Field(default_factory=GraphConfig, description="Sim(3) pose graph")
+    scale: ScaleConfig = Field(default_factory=ScaleConfig, description="metric scale from the camera height")
     fusion: FusionConfig = Field(default_factory=FusionConfig, description="owner-point fusion")
     bag: BagConfig = Field(default_factory=BagConfig, description="reading a ROS 2 bag of the dual-fisheye rig")
     stitch: StitchConfig = Field(default_factory=StitchConfig, description="fisheye pair -> equirect")

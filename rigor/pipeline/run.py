@@ -17,6 +17,7 @@ from rigor.pipeline.schedule import DEVICE_SLOTS, Launch, Scheduler, thread_laun
 from rigor.pipeline.units_back import align_edge, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, chunks_of_views, n_chunks, predict_block, render_chunk
+from rigor.pipeline.units_scale import scale
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
 
 log = logging.getLogger(__name__)
@@ -44,8 +45,8 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
 
 
 def _run_units(ctx: RunContext, sched: Scheduler) -> dict:
-    """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], graph, fuse, then
-    export from the typed results and evaluate (report.html rewritten with the metrics)."""
+    """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], graph, [scale], fuse,
+    then export from the typed results and evaluate (report.html rewritten with the metrics)."""
     blocks, run = blocks_of(ctx), sched.submit
 
     def chunks(view_ids) -> dict:  # the render units a prediction reads, by chunk index
@@ -77,6 +78,8 @@ def _run_units(ctx: RunContext, sched: Scheduler) -> dict:
                         after=p) for j, r, p in zip(jobs, joints, later)]
         sched.barrier()
     graph_node = run("graph", partial(graph, ctx), aligns, verifies)
+    if ctx.cfg.scale.camera_height_m is not None:  # metric scale from the floor, before fusion
+        graph_node = run("scale", partial(scale, ctx), blocks, preds, repairs, graph_node)
     fuse_ref = sched.result(run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node))
     sched.wait_all()
     refs = [[sched.result(n) for n in nodes] for nodes in (preds, aligns, repairs, verifies, renders)]
