@@ -118,9 +118,9 @@ class VerifyConfig(Section):
         True, description="leave views the rig fit marks inconsistent and cannot repair out of the attachment "
         "(false = reference: every view)")
     max_separation_m: float | None = Field(
-        3.0, gt=0, description="a loop joins a revisit: reject (reason 'separation') a candidate whose two "
-        "panoramas the joint prediction places farther apart than this, in block units (about metres); 3.0 is "
-        "the paper's retrieval negative bound (pairs >= 3 m apart are not loops); null = no bound (reference)")
+        1.5, gt=0, description="a loop joins a revisit: reject (reason 'separation') a candidate whose two "
+        "panoramas the joint prediction places farther apart than this, in block units (about metres); 1.5 is "
+        "the paper's retrieval positive bound (a revisit is <= 1.5 m away); null = no bound (reference)")
 
     _ordered = ordered_fields(Ordered("scale_min", "scale_max"))
 

@@ -63,9 +63,9 @@ def test_planes_only_sides_fail_on_structure_and_pass_with_every_point():
 
 def test_separation_bound_rejects_far_apart_panoramas_and_fails_closed():
     cfg = VerifyConfig(cross_side=CrossSideConfig(enabled=False))
-    assert cfg.max_separation_m == 3.0
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, 3.0) == (True, [])
-    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, 3.01) == (False, ["separation"])
+    assert cfg.max_separation_m == 1.5
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, 1.5) == (True, [])
+    assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg, 1.51) == (False, ["separation"])
     assert gate_loop(0.03, 0.05, 1.0, 1.0, 1.0, None, cfg) == (False, ["separation"])  # not measured: fail closed
     ok, reasons = gate_loop(0.03, 0.05, 1.5, 1.0, 1.0, None, cfg, 7.0)
     assert not ok and reasons == ["scale", "separation"]
