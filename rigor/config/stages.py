@@ -159,10 +159,13 @@ class GraphConfig(Section):
         "information", description="information: per-edge sigmas from the alignment and attachment residuals "
         "(graph.information); unit: the reference's isotropic sigmas sequential_sigma / loop_sigma")
     fix_scale: bool = Field(False, description="true keeps every block's scale (SE(3)-like graph)")
-    metric_scale_sigma_log: float = Field(
-        0.0, ge=0, description="> 0: every block is metric up to this log-scale sigma (a prior on each node's "
-        "scale), so a loop-closed walk takes the blocks' average scale instead of block 0's; 0 = off (the "
-        "reference: the world has block 0's scale)")
+    scale_prior_sigma_log: float = Field(
+        0.0, ge=0, description="metric scale gauge, > 0: every block is metric up to this log-scale sigma (a "
+        "weak prior on each node's log-scale), so a loop-closed walk takes the blocks' robust mean scale instead "
+        "of block 0's; 0 = off (the reference: the world has block 0's scale). Only for a metric predictor")
+    floorplan_factors: bool = Field(
+        False, description="beyond the paper: with a floor plan (rigor run --floorplan, rigor localize --refine) "
+        "each block's wall slice registered to the plan adds an absolute (x, y, yaw) factor (localize section)")
     sequential_sigma: float = Field(
         1.0, gt=0, description="weights=unit: isotropic sigma of sequential edges (rad, m, log-scale alike)")
     loop_sigma: float = Field(

@@ -42,16 +42,18 @@ from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3, rotation_angle_deg
 from rigor.method.graph_consistency import DOF, consistent_loops
 from rigor.method.graph_information import AlignEvidence, EdgeSigmas, loop_sigmas, sequential_sigmas
+from rigor.method.graph_plan import PlanFactors, add_plan_factors
 
 log = logging.getLogger(__name__)
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here.
-VERSION = "2"
+VERSION = "3"
 CONFIG_SECTIONS = ("graph",)
 
 _GAUGE_SIGMA = 1e-6
 _FREE_SIGMA = 1e6
+_SCALE_PRIOR_HUBER_K = 3.0
 
 
 class PoseGraphError(RigorError):
@@ -166,27 +168,34 @@ def _loop_noise(sig: EdgeSigmas, robust_loss: str, robust_k: float):
     return gtsam.noiseModel.Robust.Create(kernel[robust_loss].Create(robust_k), base)
 
 
-def _add_priors(graph, init: list[Sim3], cfg: GraphConfig) -> None:
-    """Gauge and scale priors. Gauge: block 0's pose (with ``metric_scale_sigma_log`` > 0 only its rotation
-    and translation). ``fix_scale``: every node's log-scale pinned to the chain's. ``metric_scale_sigma_log``:
+def _add_priors(graph, init: list[Sim3], cfg: GraphConfig, plan: PlanFactors | None = None,
+                robust: bool = True) -> None:
+    """Gauge and scale priors. Gauge: block 0's pose (with ``scale_prior_sigma_log`` > 0 only its rotation
+    and translation). ``fix_scale``: every node's log-scale pinned to the chain's. ``scale_prior_sigma_log``:
     every node's log-scale ~ N(0, sigma) in the world frame (each block of a metric predictor is metric up
-    to sigma), so the walk's scale is the blocks' average, not block 0's alone."""
-    metric = cfg.metric_scale_sigma_log > 0 and not cfg.fix_scale
-    gauge = np.array([_GAUGE_SIGMA] * 6 + [_FREE_SIGMA if metric else _GAUGE_SIGMA])
-    graph.add(gtsam.PriorFactorSimilarity3(X(0), gtsam.Similarity3(), gtsam.noiseModel.Diagonal.Sigmas(gauge)))
+    to sigma), under a Huber kernel, so the walk's scale is the blocks' robust mean, not block 0's alone."""
+    metric = cfg.scale_prior_sigma_log > 0 and not cfg.fix_scale
+    if plan is not None:  # the plan fixes x, y, yaw; block 0 keeps height, tilt (and scale) (graph_plan.py)
+        add_plan_factors(graph, plan, init, X, sim3_from_gtsam, robust)
+    else:
+        gauge = np.array([_GAUGE_SIGMA] * 6 + [_FREE_SIGMA if metric else _GAUGE_SIGMA])
+        graph.add(gtsam.PriorFactorSimilarity3(X(0), gtsam.Similarity3(), gtsam.noiseModel.Diagonal.Sigmas(gauge)))
     if not (cfg.fix_scale or metric):
         return
-    lam = _GAUGE_SIGMA if cfg.fix_scale else cfg.metric_scale_sigma_log
+    lam = _GAUGE_SIGMA if cfg.fix_scale else cfg.scale_prior_sigma_log
     pin = gtsam.noiseModel.Diagonal.Sigmas(np.array([_FREE_SIGMA] * 6 + [lam]))
+    if metric:  # Huber: a block whose scale is off by > 3 sigma pulls linearly, not quadratically (robust mean)
+        pin = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(_SCALE_PRIOR_HUBER_K), pin)
     for k, G in enumerate(init):
         mean = G if cfg.fix_scale else Sim3(1.0, G.R, G.t)  # only the log-scale is constrained
         graph.add(gtsam.PriorFactorSimilarity3(X(k), sim3_to_gtsam(mean), pin))
 
 
 def _graph(sequential: list[Sim3], seq_sig: list[EdgeSigmas], loops: list[tuple[LoopEdge, EdgeSigmas]],
-           init: list[Sim3], cfg: GraphConfig, robust_loss: str) -> gtsam.NonlinearFactorGraph:
+           init: list[Sim3], cfg: GraphConfig, robust_loss: str, plan: PlanFactors | None = None
+           ) -> gtsam.NonlinearFactorGraph:
     graph = gtsam.NonlinearFactorGraph()
-    _add_priors(graph, init, cfg)
+    _add_priors(graph, init, cfg, plan, robust_loss != "none")
     for k, (S, sig) in enumerate(zip(sequential, seq_sig), start=1):
         graph.add(gtsam.BetweenFactorSimilarity3(X(k - 1), X(k), sim3_to_gtsam(S),
                                                  gtsam.noiseModel.Diagonal.Sigmas(sig.total())))
@@ -206,7 +215,8 @@ def _lm(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iters: int)
 
 
 def _solve(sequential: list[Sim3], seq_sig: list[EdgeSigmas], loops: list[tuple[LoopEdge, EdgeSigmas]],
-           init: list[Sim3], cfg: GraphConfig) -> tuple[list[Sim3], int, float, float]:
+           init: list[Sim3], cfg: GraphConfig, plan: PlanFactors | None = None
+           ) -> tuple[list[Sim3], int, float, float]:
     """LM from the chain ``init``: (G with the gauge re-fixed exactly, iterations, error before, after).
 
     With a robust kernel and the consistency check on, the loops are first solved as plain Gaussians and the
@@ -214,30 +224,34 @@ def _solve(sequential: list[Sim3], seq_sig: list[EdgeSigmas], loops: list[tuple[
     metres of drift at a whitened residual of ~100 and all but ignores it (a local minimum), although the
     check found it consistent with the chain's uncertainty. Without the check the kernel starts at the chain
     (it is then the only defence). The gauge is re-fixed rigidly: ``G_0`` becomes ``Sim3(s_0, I, 0)``
-    (``s_0`` = 1 unless metric scale priors)."""
+    (``s_0`` = 1 unless metric scale priors); with plan factors it is not (the plan fixes the world)."""
     values = gtsam.Values()
     for k, G in enumerate(init):
         values.insert(X(k), sim3_to_gtsam(G))
-    graph = _graph(sequential, seq_sig, loops, init, cfg, cfg.robust_loss)
+    graph = _graph(sequential, seq_sig, loops, init, cfg, cfg.robust_loss, plan)
     start, iters = values, 0
-    if cfg.robust_loss != "none" and cfg.consistency:
-        start, iters = _lm(_graph(sequential, seq_sig, loops, init, cfg, "none"), values, cfg.max_iters)
+    if cfg.robust_loss != "none" and cfg.consistency and (loops or plan is not None):
+        start, iters = _lm(_graph(sequential, seq_sig, loops, init, cfg, "none", plan), values, cfg.max_iters)
     result, more = _lm(graph, start, cfg.max_iters)
     G = [sim3_from_gtsam(result.atSimilarity3(X(k))) for k in range(len(init))]
-    s0 = G[0].s if cfg.metric_scale_sigma_log > 0 and not cfg.fix_scale else 1.0
+    if plan is not None:
+        return G, iters + more, float(graph.error(values)), float(graph.error(result))
+    s0 = G[0].s if cfg.scale_prior_sigma_log > 0 and not cfg.fix_scale else 1.0
     W = Sim3(s0, np.eye(3), np.zeros(3)) @ G[0].inverse()
     G = [Sim3(s0, np.eye(3), np.zeros(3))] + [W @ g for g in G[1:]]
     return G, iters + more, float(graph.error(values)), float(graph.error(result))
 
 
 def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: GraphConfig,
-                        evidence: list[AlignEvidence] | None = None) -> GraphResult:
+                        evidence: list[AlignEvidence] | None = None, plan: PlanFactors | None = None) -> GraphResult:
     """Optimise block -> world similarities from K-1 sequential edges and verified loop edges.
 
     ``sequential[k-1] = S_{k-1,k}`` maps block k into block k-1; ``evidence[k-1]`` is its alignment record
     (None: floors only). Initial estimate: the chain. Loops go through the consistency check, the solve and
     the pruning rounds (module docstring); without loops left the chain is returned as is (iterations 0).
-    After LM the gauge is re-fixed exactly: ``G_0 = I`` (with ``metric_scale_sigma_log``: ``s_0 I``).
+    After LM the gauge is re-fixed exactly: ``G_0 = I`` (with ``scale_prior_sigma_log``: ``s_0 I``). With
+    ``plan`` (graph_plan.py) the plan factors enter every solve, a solve runs even without loops, and G keeps
+    the world frame of ``plan.T_map_world`` (no re-fixing).
     """
     K = _check(sequential, loops, evidence)
     init = chain(sequential)
@@ -247,9 +261,11 @@ def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: Grap
     consistent = set(active)
     G, iters, e0, e1, solves = init, 0, 0.0, 0.0, 0
     bound = float(chi2.ppf(cfg.prune_quantile, DOF))
-    while active:
-        G, iters, e0, e1 = _solve(sequential, seq_sig, [(loops[a], loop_sig[a]) for a in active], init, cfg)
+    while active or (plan is not None and solves == 0):
+        G, iters, e0, e1 = _solve(sequential, seq_sig, [(loops[a], loop_sig[a]) for a in active], init, cfg, plan)
         solves += 1
+        if not active:
+            break
         r2 = [whitened_norm(G[loops[a].j], G[loops[a].i], loops[a].Z, loop_sig[a].total()) ** 2 for a in active]
         worst = int(np.argmax(r2))
         if not cfg.prune or r2[worst] <= bound:
@@ -261,7 +277,7 @@ def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: Grap
             break
         why[active[worst]] = f"pruned after solve {solves}: whitened squared residual {r2[worst]:.3g} > {bound:.3g}"
         del active[worst]
-    if not active:
+    if not active and plan is None:
         G, iters, e0, e1 = init, 0, 0.0, 0.0
     decisions = [LoopDecision(e.i, e.j, float(chain_chi[a]), a in consistent, a in active,
                               whitened_norm(init[e.j], init[e.i], e.Z, loop_sig[a].total()),

@@ -60,7 +60,7 @@ def test_invalid_value_names_the_dotted_field_and_the_value(overrides, message):
     ("verfiy: {scale_max: 1.3}\n", "unknown config field verfiy: did you mean 'verify'?"),
     ("predictor: {simulated: {noize: gentle}}\n", "unknown config field predictor.simulated.noize: did you mean "
                                                   "'noise'?"),
-    ("graph: {zzz: 1}\n", "unknown config field graph.zzz: known fields: weights, fix_scale, metric_scale_sigma_log"),
+    ("graph: {zzz: 1}\n", "unknown config field graph.zzz: known fields: weights, fix_scale, scale_prior_sigma_log"),
 ])
 def test_unknown_field_is_refused_with_the_nearest_name(tmp_path, text, message):
     with pytest.raises(ConfigError) as info:

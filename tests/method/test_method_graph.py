@@ -117,7 +117,7 @@ def test_metric_scale_priors_give_the_walk_the_blocks_average_scale():
     seq = [D(m[k - 1]) @ relative(gt, k - 1, k) @ D(1 / m[k]) for k in range(1, 40)]
     loop = LoopEdge(30, 1, D(m[1]) @ relative(gt, 1, 30) @ D(1 / m[30]))
     plain = optimize_pose_graph(seq, [loop], GraphConfig())
-    metric = optimize_pose_graph(seq, [loop], GraphConfig(metric_scale_sigma_log=0.02))
+    metric = optimize_pose_graph(seq, [loop], GraphConfig(scale_prior_sigma_log=0.02))
     P = {name: np.array([g.t for g in r.G]) for name, r in (("plain", plain), ("metric", metric))}
     ref = np.array([g.t for g in gt])
     scale = {name: umeyama(ref, p).s for name, p in P.items()}  # size of the estimate over the truth
