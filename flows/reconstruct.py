@@ -55,11 +55,15 @@ def prefect_mapper(ctx):
 # (= paper); ``preset`` applies only when ``config`` is None.
 @flow(name="reconstruct-sequence", task_runner=ThreadPoolTaskRunner(max_workers=WORKERS), log_prints=True)
 def reconstruct_sequence(capture: str, out: str, config: RigorConfig | None = None, store: str | None = None,
-                         preset: str = "paper", force: bool = False) -> dict:
-    """Reconstruct one capture into ``out`` with ``config`` (else the named ``preset``)."""
+                         preset: str = "paper", force: bool = False, plan: dict | None = None) -> dict:
+    """Reconstruct one capture into ``out`` with ``config`` (else the named ``preset``); ``plan`` (a
+    ``PlanSpec`` as JSON) also localizes it in the floor plan (docs/localization.md)."""
+    from rigor.core.records import from_json
+    from rigor.pipeline.units_plan import PlanSpec
+
     cfg = config if config is not None else preset_config(preset)
     ctx = prepare_run(capture, out, cfg, store, force)
-    result = run_recipe(ctx, prefect_mapper(ctx))
+    result = run_recipe(ctx, prefect_mapper(ctx), from_json(PlanSpec, plan) if plan else None)
     return {"out": str(Path(out).resolve()), **result}
 
 

@@ -10,7 +10,7 @@ import sys
 
 from rigor.errors import RigorError
 
-COMMANDS = ("synth", "render", "run", "demo", "ablate", "eval", "status", "doctor")
+COMMANDS = ("synth", "render", "run", "localize", "demo", "ablate", "eval", "status", "doctor")
 
 
 def build_parser() -> argparse.ArgumentParser:

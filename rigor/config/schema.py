@@ -6,6 +6,7 @@ from pydantic import Field
 
 from rigor.config.backends import DescriptorConfig, MaskerConfig, PredictorConfig
 from rigor.config.base import Section
+from rigor.config.localize import LocalizeConfig
 from rigor.config.stages import (AlignConfig, BlocksConfig, FusionConfig, GraphConfig, RenderConfig,
                                  RepairConfig, RetrievalConfig, VerifyConfig)
 
@@ -23,3 +24,5 @@ class RigorConfig(Section):
     verify: VerifyConfig = Field(default_factory=VerifyConfig, description="loop verification")
     graph: GraphConfig = Field(default_factory=GraphConfig, description="Sim(3) pose graph")
     fusion: FusionConfig = Field(default_factory=FusionConfig, description="owner-point fusion")
+    localize: LocalizeConfig = Field(
+        default_factory=LocalizeConfig, description="the walk in the floor-plan frame and the plan factors")

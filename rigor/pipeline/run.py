@@ -12,11 +12,13 @@ from typing import Callable
 
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.export import collect_results, export_outputs, write_run_report
+from rigor.pipeline.localize import write_localization
 from rigor.pipeline.prepare import record_backends
 from rigor.pipeline.units_back import align, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, n_chunks, predict_block, render_chunk
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
+from rigor.pipeline.units_plan import localize
 
 log = logging.getLogger(__name__)
 Mapper = Callable[[str, Callable, list[tuple]], list]
@@ -34,14 +36,16 @@ def serial_mapper(ctx: RunContext) -> Mapper:
     return run
 
 
-def run_recipe(ctx: RunContext, mapper: Mapper | None = None) -> dict:
+def run_recipe(ctx: RunContext, mapper: Mapper | None = None, plan=None) -> dict:
     """Run every unit (reusing what the store has), write the run directory's outputs and, for a capture
-    with ground truth, evaluate. Returns ``{"summary": ..., "metrics": ... | None}``."""
+    with ground truth, evaluate. With ``plan`` (:class:`rigor.pipeline.units_plan.PlanSpec`) the walk is also
+    localized in the floor plan (``OUT/localization/``; plan factors with ``graph.floorplan_factors``).
+    Returns ``{"summary": ..., "metrics": ... | None, "localization": ... | None}``."""
     mapper = mapper or serial_mapper(ctx)
     ctx.check_backends()
     record_backends(ctx)
     try:
-        result = _run_units(ctx, mapper)
+        result = _run_units(ctx, mapper, plan)
     except BaseException as exc:
         ctx.runlog.finish_run("failed", f"{type(exc).__name__}: {exc}")
         raise
@@ -49,7 +53,7 @@ def run_recipe(ctx: RunContext, mapper: Mapper | None = None) -> dict:
     return result
 
 
-def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
+def _run_units(ctx: RunContext, mapper: Mapper, plan=None) -> dict:
     """The recipe: render, predict, align, repair, [describe, retrieve, joint, verify], graph, fuse, then
     export from the typed results and evaluate (report.html rewritten with the metrics)."""
     blocks = blocks_of(ctx)
@@ -66,9 +70,16 @@ def _run_units(ctx: RunContext, mapper: Mapper) -> dict:
         verify_refs = mapper("verify", partial(verify, ctx), [(j, r, pred_refs) for j, r in zip(jobs, joint_refs)])
     graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs)])[0]
     fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
+    loc_ref = None
+    if plan is not None:  # docs/localization.md: fit the first graph's walk, then (optionally) plan factors
+        loc_ref = mapper("localize", partial(localize, ctx, plan), [(blocks, pred_refs, repair_ref, graph_ref, fuse_ref)])[0]
+        if ctx.cfg.graph.floorplan_factors:
+            graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs, loc_ref)])[0]
+            fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
     results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
     report = export_outputs(ctx, results)
+    loc = write_localization(ctx, plan, loc_ref, graph_ref) if loc_ref is not None else None
     metrics = mapper("evaluate", partial(evaluate_against_capture, ctx), [()])[0]
     if metrics is not None:
         write_run_report(ctx, ctx.out_dir / "reconstruction" / "report.html", report, metrics)
-    return {"summary": report.summary, "metrics": metrics}
+    return {"summary": report.summary, "metrics": metrics, "localization": loc}

@@ -87,15 +87,18 @@ def read_repair(ctx: RunContext, ref: ArtifactRef) -> BlockRepairs:
     return BlockRepairs(T, from_json(RepairDecisions, attrs).decisions)
 
 
-def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef]) -> ArtifactRef:
+def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef],
+          plan_ref: ArtifactRef | None = None) -> ArtifactRef:
     """Graph unit: the Sim(3) pose graph over the sequential edges (weighted by their alignment evidence) and
-    the accepted loops (by their attachment residuals); docs/method.md, "Pose graph".
+    the accepted loops (by their attachment residuals); docs/method.md, "Pose graph". With ``plan_ref`` (the
+    localize unit, ``graph.floorplan_factors``) its plan factors enter too (docs/localization.md).
 
     Returns:
         Ref whose attrs are :class:`PoseGraph` (read with :func:`read_graph`): ``G`` (K Sim3, block k ->
         world = block 0's frame) and the sequential chain ``G_pre_loop``.
     """
-    key = unit_key("graph", graph_stage, ctx.cfg, None, [align_ref.key] + [r.key for r in verify_refs])
+    key = unit_key("graph", graph_stage, ctx.cfg, None, [align_ref.key] + [r.key for r in verify_refs]
+                   + ([plan_ref.key] if plan_ref is not None else []))
     cfg = stage_config(ctx.cfg, graph_stage)
 
     def compute():
@@ -109,7 +112,12 @@ def graph(ctx: RunContext, align_ref: ArtifactRef, verify_refs: list[ArtifactRef
             if v.accepted and v.Z is not None:
                 ids = {"pano_a": rec.candidate.pano_a, "pano_b": rec.candidate.pano_b}  # joins loops.csv
                 loops.append(LoopEdge(v.block_a, v.block_b, v.Z, 1.0, ids, v.err_a_m, v.err_b_m))
-        res = optimize_pose_graph(seq, loops, cfg, evidence)
+        plan = None
+        if plan_ref is not None:
+            from rigor.pipeline.units_plan import read_localization
+
+            plan = read_localization(ctx, plan_ref)[0].factors
+        res = optimize_pose_graph(seq, loops, cfg, evidence, plan)
         record = PoseGraph(tuple(res.G), tuple(chain(seq)), res)
         kept = sum(1 for d in res.loops if d.kept)
         return {}, to_json(record), {"blocks": len(res.G), "loops": len(loops), "loops_kept": kept}

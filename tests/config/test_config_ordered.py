@@ -8,6 +8,7 @@ from pydantic import BaseModel, ValidationError
 from rigor.config import RigorConfig
 from rigor.config.backends import GroundedSamConfig
 from rigor.config.base import ordered_pairs
+from rigor.config.localize import LocalizeConfig
 from rigor.config.simulator import SimulatorConfig
 from rigor.config.stages import AlignConfig, BlocksConfig, CrossSideConfig, VerifyConfig
 from rigor.eval.config import EvalConfig, IcpConfig
@@ -34,6 +35,8 @@ CASES = [
     (IcpConfig, "min_pairs", "max_points", {"min_pairs": 101, "max_points": 100},
      {"min_pairs": 100, "max_points": 100}),
     (IcpConfig, "scale_range[0]", "scale_range[1]", {"scale_range": (2.0, 0.5)}, {"scale_range": (1.0, 1.0)}),
+    (LocalizeConfig, "fine_cell_m", "coarse_cell_m", {"fine_cell_m": 0.3}, {"fine_cell_m": 0.2}),
+    (LocalizeConfig, "fine_truncate_m", "coarse_truncate_m", {"fine_truncate_m": 1.5}, {"fine_truncate_m": 1.0}),
 ]
 STRICT = {(BlocksConfig, "overlap_views", "size_views")}
 
