@@ -250,8 +250,8 @@ def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: Grap
     (None: floors only). Initial estimate: the chain. Loops go through the consistency check, the solve and
     the pruning rounds (module docstring); without loops left the chain is returned as is (iterations 0).
     After LM the gauge is re-fixed exactly: ``G_0 = I`` (with ``scale_prior_sigma_log``: ``s_0 I``). With
-    ``plan`` (graph_plan.py) the plan factors enter every solve, a solve runs even without loops, and G keeps
-    the world frame of ``plan.T_map_world`` (no re-fixing).
+    ``plan`` (graph_plan.py) the plan factors enter every solve and G keeps the world frame of
+    ``plan.T_map_world`` (no re-fixing). With plan factors or the scale gauge a solve runs even without loops.
     """
     K = _check(sequential, loops, evidence)
     init = chain(sequential)
@@ -261,7 +261,8 @@ def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: Grap
     consistent = set(active)
     G, iters, e0, e1, solves = init, 0, 0.0, 0.0, 0
     bound = float(chi2.ppf(cfg.prune_quantile, DOF))
-    while active or (plan is not None and solves == 0):
+    always = plan is not None or (cfg.scale_prior_sigma_log > 0 and not cfg.fix_scale)  # priors act without loops
+    while active or (always and solves == 0):
         G, iters, e0, e1 = _solve(sequential, seq_sig, [(loops[a], loop_sig[a]) for a in active], init, cfg, plan)
         solves += 1
         if not active:
@@ -277,7 +278,7 @@ def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: Grap
             break
         why[active[worst]] = f"pruned after solve {solves}: whitened squared residual {r2[worst]:.3g} > {bound:.3g}"
         del active[worst]
-    if not active and plan is None:
+    if not active and not always:
         G, iters, e0, e1 = init, 0, 0.0, 0.0
     decisions = [LoopDecision(e.i, e.j, float(chain_chi[a]), a in consistent, a in active,
                               whitened_norm(init[e.j], init[e.i], e.Z, loop_sig[a].total()),

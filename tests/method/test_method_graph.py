@@ -127,6 +127,24 @@ def test_metric_scale_priors_give_the_walk_the_blocks_average_scale():
     assert ate(metric.G, gt, with_scale=False) < 0.5 * ate(plain.G, gt, with_scale=False)
 
 
+def test_the_scale_gauge_acts_without_loops():
+    """No loop: the gauge still gives the walk the blocks' mean scale (the chain alone has block 0's +4 %),
+    also with one block whose scale is 30 % off (a broken prediction, under the Huber kernel)."""
+    gt = rectangle_walk(40)
+    m = np.exp(np.random.default_rng(5).normal(0, 0.02, 40))
+    m[0], m[20] = np.exp(0.04), np.exp(0.3)
+
+    def D(s):
+        return Sim3(float(s), np.eye(3), np.zeros(3))
+
+    seq = [D(m[k - 1]) @ relative(gt, k - 1, k) @ D(1 / m[k]) for k in range(1, 40)]
+    res = optimize_pose_graph(seq, [], GraphConfig(scale_prior_sigma_log=0.02))
+    ref = np.array([g.t for g in gt])
+    s = umeyama(ref, np.array([g.t for g in res.G])).s
+    assert res.iterations > 0
+    assert abs(np.log(s)) < 0.01  # the chain alone: block 0's +4 %
+
+
 def test_no_loops_returns_the_chain():
     _, seq, _ = drifted_ring(K=6)
     for cfg in (REFERENCE, GraphConfig()):
