@@ -14,7 +14,7 @@ class LocalizeConfig(Section):
     band_above_camera_m: float = Field(
         0.4, ge=0, description="wall slice: highest point kept, metres above the median camera height")
     slice_cell_m: float = Field(0.05, gt=0, description="wall slice thinned to one point per 2D cell of this size")
-    max_points: int = Field(6000, ge=100, description="most slice points of a fit (seeded subsample)")
+    max_points: int = Field(3000, ge=100, description="most slice points of a fit (seeded subsample)")
     coarse_cell_m: float = Field(0.2, gt=0, description="coarse search: cell of the plan's distance transform")
     coarse_truncate_m: float = Field(1.0, gt=0, description="coarse search: distances truncated at this (robust)")
     fine_cell_m: float = Field(0.02, gt=0, description="refinement: cell of the plan's distance transform")
@@ -39,7 +39,7 @@ class LocalizeConfig(Section):
     block_search_yaw_deg: float = Field(4.0, gt=0, description="plan factors: yaw searched about a block's pose")
     block_min_points: int = Field(150, ge=10, description="plan factors: fewer slice points give no factor")
     block_min_inlier_fraction: float = Field(
-        0.5, gt=0, le=1, description="plan factors: a block fitting the plan worse gives no factor")
+        0.3, gt=0, le=1, description="plan factors: a block fitting the plan worse gives no factor")
     block_sigma_floor_m: float = Field(
         0.05, gt=0, description="plan factors: smallest x/y sigma of a factor (plan and wall-drawing errors)")
     block_sigma_floor_deg: float = Field(0.5, gt=0, description="plan factors: smallest yaw sigma of a factor")
