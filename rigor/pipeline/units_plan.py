@@ -77,9 +77,12 @@ def body_poses(capture: Capture, T_world_pano: np.ndarray) -> np.ndarray:
 def localize(ctx: RunContext, spec: PlanSpec, blocks: list[Block], pred_refs: list[ArtifactRef],
              repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef) -> ArtifactRef:
     """Localize unit: :class:`Localization` attrs and the registered slice ``slice_xy`` (M, 2) (map metres)."""
+    g = ctx.cfg.graph
+    scale_free = g.scale_prior_sigma_log > 0 and not g.fix_scale
+    # the block points follow the fusion config, which fuse_ref's key covers; the graph flags are key parts
     key = unit_key("localize", plan_stage, ctx.cfg, None,
                    [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref), fuse_ref.key],
-                   extra={"plan": to_json(spec), "factors": ctx.cfg.graph.floorplan_factors})
+                   extra={"plan": to_json(spec), "factors": g.floorplan_factors, "scale_free": scale_free})
     cfg = ctx.cfg.localize
 
     def compute():
@@ -100,7 +103,6 @@ def localize(ctx: RunContext, spec: PlanSpec, blocks: list[Block], pred_refs: li
                                       Sim3.identity(), b.index, ctx.cfg.fusion)
                 fits.append(block_fit(coarse, fine, fit.T_map_world, G[b.index], pts, b.index, fit.camera_z_m, cfg))
             cons = tuple(f.constraint for f in fits if f.constraint is not None)
-            scale_free = ctx.cfg.graph.scale_prior_sigma_log > 0 and not ctx.cfg.graph.fix_scale
             factors = PlanFactors(tuple(map(tuple, fit.T_map_world)), cons, cfg.block_robust_k, scale_free) \
                 if cons else None
         rec = Localization(tuple(map(tuple, fit.T_map_world_init)), tuple(map(tuple, fit.T_map_world)), fit.best,
