@@ -72,9 +72,14 @@ def _run_units(ctx: RunContext, mapper: Mapper, plan=None) -> dict:
     fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
     loc_ref = None
     if plan is not None:  # docs/localization.md: fit the first graph's walk, then (optionally) plan factors
-        loc_ref = mapper("localize", partial(localize, ctx, plan), [(blocks, pred_refs, repair_ref, graph_ref, fuse_ref)])[0]
-        if ctx.cfg.graph.floorplan_factors:
+        loc_ref = first = mapper("localize", partial(localize, ctx, plan),
+                                 [(blocks, pred_refs, repair_ref, graph_ref, fuse_ref)])[0]
+        for r in range(ctx.cfg.localize.plan_rounds if ctx.cfg.graph.floorplan_factors else 0):
+            if r:  # block fits again from the last graph, in the first round's map frame
+                loc_ref = mapper("localize", partial(localize, ctx, plan),
+                                 [(blocks, pred_refs, repair_ref, graph_ref, fuse_ref, first)])[0]
             graph_ref = mapper("graph", partial(graph, ctx), [(align_ref, verify_refs, loc_ref)])[0]
+        if ctx.cfg.graph.floorplan_factors:
             fuse_ref = mapper("fuse", partial(fuse, ctx), [(blocks, pred_refs, repair_ref, graph_ref)])[0]
     results = collect_results(ctx, blocks, pred_refs, align_ref, repair_ref, graph_ref, fuse_ref, cands, verify_refs)
     report = export_outputs(ctx, results)

@@ -16,7 +16,7 @@ from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.fuse.fusion import owner_points
 from rigor.method.graph_plan import PlanFactors
-from rigor.method.plan.fit import BlockFit, block_fit, fields, global_fit
+from rigor.method.plan.fit import BlockFit, GlobalFit, block_fit, fields, global_fit
 from rigor.method.plan.register import Placement
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.export.outputs import panorama_poses, view_poses
@@ -75,13 +75,17 @@ def body_poses(capture: Capture, T_world_pano: np.ndarray) -> np.ndarray:
 
 
 def localize(ctx: RunContext, spec: PlanSpec, blocks: list[Block], pred_refs: list[ArtifactRef],
-             repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef) -> ArtifactRef:
-    """Localize unit: :class:`Localization` attrs and the registered slice ``slice_xy`` (M, 2) (map metres)."""
+             repair_ref: ArtifactRef, graph_ref: ArtifactRef, fuse_ref: ArtifactRef,
+             frame_ref: ArtifactRef | None = None) -> ArtifactRef:
+    """Localize unit: :class:`Localization` attrs and the registered slice ``slice_xy`` (M, 2) (map metres).
+    With ``frame_ref`` (an earlier localize unit: a later round of plan factors) its global fit is kept and
+    only the block fits are redone from ``graph_ref``'s G."""
     g = ctx.cfg.graph
     scale_free = g.scale_prior_sigma_log > 0 and not g.fix_scale
     # the block points follow the fusion config, which fuse_ref's key covers; the graph flags are key parts
     key = unit_key("localize", plan_stage, ctx.cfg, None,
-                   [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref), fuse_ref.key],
+                   [r.key for r in pred_refs] + [repair_ref.key, graph_digest(ctx, graph_ref), fuse_ref.key]
+                   + ([frame_ref.key] if frame_ref is not None else []),
                    extra={"plan": to_json(spec), "factors": g.floorplan_factors, "scale_free": scale_free})
     cfg = ctx.cfg.localize
 
@@ -91,8 +95,13 @@ def localize(ctx: RunContext, spec: PlanSpec, blocks: list[Block], pred_refs: li
         rep = read_repair(ctx, repair_ref)
         T_body = body_poses(ctx.capture, panorama_poses(view_poses(blocks, rep.T_block_cam, G,
                                                                     4 * len(ctx.capture.panoramas))))
-        fit = global_fit(walls, spec.resolution_m, ctx.capture.timestamps(), T_body, read_cloud(ctx, fuse_ref).points,
-                         spec.init_time_s, np.asarray(spec.T_map_body0), cfg)
+        if frame_ref is None:
+            fit = global_fit(walls, spec.resolution_m, ctx.capture.timestamps(), T_body,
+                             read_cloud(ctx, fuse_ref).points, spec.init_time_s, np.asarray(spec.T_map_body0), cfg)
+        else:
+            prev, xy = read_localization(ctx, frame_ref)
+            fit = GlobalFit(np.asarray(prev.T_map_world_init), np.asarray(prev.T_map_world), prev.best,
+                            list(prev.answers), np.asarray(prev.pivot), prev.n_points, prev.camera_z_m, xy)
         fits, factors = [], None
         if ctx.cfg.graph.floorplan_factors:
             coarse, fine = fields(walls, spec.resolution_m, fit.slice_xy, cfg.block_search_m + 4.0, cfg)
