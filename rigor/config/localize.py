@@ -39,7 +39,7 @@ class LocalizeConfig(Section):
     block_search_yaw_deg: float = Field(4.0, gt=0, description="plan factors: yaw searched about a block's pose")
     block_min_points: int = Field(150, ge=10, description="plan factors: fewer slice points give no factor")
     block_min_inlier_fraction: float = Field(
-        0.3, gt=0, le=1, description="plan factors: a block fitting the plan worse gives no factor")
+        0.25, gt=0, le=1, description="plan factors: a block fitting the plan worse gives no factor")
     block_sigma_floor_m: float = Field(
         0.05, gt=0, description="plan factors: smallest x/y sigma of a factor (plan and wall-drawing errors)")
     block_sigma_floor_deg: float = Field(0.5, gt=0, description="plan factors: smallest yaw sigma of a factor")
