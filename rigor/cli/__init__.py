@@ -10,8 +10,8 @@ import sys
 
 from rigor.errors import RigorError
 
-COMMANDS = ("synth", "render", "stitch", "run", "demo", "ablate", "eval", "export", "status", "doctor", "view",
-            "weights")
+COMMANDS = ("synth", "render", "stitch", "run", "localize", "demo", "ablate", "eval", "export", "status", "doctor",
+            "view", "weights")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 from rigor.cli.bag_options import add_bag_args, bag_overrides, require_calib, stitch_from_args, synthetic_bag
+from rigor.cli.localize import add_plan_args, plan_spec
 from rigor.cli.options import add_config_args, config_from_args
 from rigor.cli.progress import progress
 from rigor.errors import ConfigError, RigorError
@@ -25,24 +26,33 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="run directory")
     add_config_args(p)
     add_bag_args(p)
+    add_plan_args(p, required=False)
     p.set_defaults(func=run)
 
 
-def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_flow: bool) -> dict:
-    """Run one reconstruction (flow or direct) and its evaluation; returns {summary, metrics}. Progress goes
-    to the command's display (:func:`rigor.cli.progress.progress`) when one is open."""
+def reconstruct(capture: str, out: str, cfg, store: str | None, force: bool, no_flow: bool, plan=None) -> dict:
+    """Run one reconstruction (flow or direct) and its evaluation, with ``plan`` also its localization in
+    the floor plan; returns {summary, metrics, localization}. Progress goes to the command's display
+    (:func:`rigor.cli.progress.progress`) when one is open."""
     if no_flow:
         from rigor.pipeline.prepare import prepare_run
         from rigor.pipeline.run import run_recipe
 
         ctx = prepare_run(capture, out, cfg, store, force)
-        return run_recipe(ctx)
+        return run_recipe(ctx, plan=plan)
+    from rigor.core.records import to_json
     from flows.reconstruct import reconstruct_sequence
 
-    return reconstruct_sequence(capture, out, cfg, store, force=force)  # the model itself (flows/reconstruct.py)
+    return reconstruct_sequence(capture, out, cfg, store, force=force,  # the model itself (flows/reconstruct.py)
+                                plan=to_json(plan) if plan is not None else None)
 
 
 def run(args) -> int:
+    plan = None
+    if args.floorplan is not None:  # plan factors on unless --set graph.floorplan_factors=... says otherwise
+        plan = plan_spec(args)
+        if not any(s.startswith("graph.floorplan_factors") for s in args.set):
+            args.set.append("graph.floorplan_factors=true")
     path = Path(args.capture)
     if is_bag_dir(path):
         require_calib(args, path)
@@ -67,6 +77,6 @@ def run(args) -> int:
         cfg = config_from_args(args, has_ground_truth(args.capture))  # a video is not decoded here
         capture = args.capture
     with progress():
-        result = reconstruct(capture, args.out, cfg, args.store, args.force, args.no_flow)
+        result = reconstruct(capture, args.out, cfg, args.store, args.force, args.no_flow, plan)
     print(json.dumps(result["summary"], indent=1))
     return 0

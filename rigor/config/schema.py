@@ -8,6 +8,7 @@ from rigor.config.backends import DescriptorConfig, MaskerConfig, PredictorConfi
 from rigor.config.base import Section
 from rigor.config.capture_in import BagConfig, LevelConfig, StitchConfig
 from rigor.config.schedule import ScheduleConfig
+from rigor.config.localize import LocalizeConfig
 from rigor.config.stages import (AlignConfig, BlocksConfig, FusionConfig, GraphConfig, RenderConfig,
                                  RepairConfig, RetrievalConfig, ScaleConfig, VerifyConfig)
 
@@ -31,3 +32,5 @@ class RigorConfig(Section):
     level: LevelConfig = Field(default_factory=LevelConfig, description="IMU levelling of the equirect")
     schedule: ScheduleConfig = Field(default_factory=ScheduleConfig, description="when units run (never what "
                                      "they compute)")
+    localize: LocalizeConfig = Field(
+        default_factory=LocalizeConfig, description="the walk in the floor-plan frame and the plan factors")

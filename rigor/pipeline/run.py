@@ -12,6 +12,7 @@ from functools import partial
 
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.export import collect_results, export_outputs, write_run_report
+from rigor.pipeline.localize import write_localization
 from rigor.pipeline.prepare import record_backends
 from rigor.pipeline.schedule import DEVICE_SLOTS, Launch, Scheduler, thread_launcher
 from rigor.pipeline.units_back import align_edge, fuse, graph, repair
@@ -19,13 +20,16 @@ from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, chunks_of_views, n_chunks, predict_block, render_chunk
 from rigor.pipeline.units_scale import scale
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
+from rigor.pipeline.units_plan import localize
 
 log = logging.getLogger(__name__)
 
 
-def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
+def run_recipe(ctx: RunContext, launch: Launch | None = None, plan=None) -> dict:
     """Run every unit (reusing what the store has), write the run directory's outputs and, for a capture
-    with ground truth, evaluate. Returns ``{"summary": ..., "metrics": ... | None}``."""
+    with ground truth, evaluate. With ``plan`` (:class:`rigor.pipeline.units_plan.PlanSpec`) the walk is also
+    localized in the floor plan (``OUT/localization/``; plan factors with ``graph.floorplan_factors``).
+    Returns ``{"summary": ..., "metrics": ... | None, "localization": ... | None}``."""
     ctx.check_backends()
     record_backends(ctx)
     close = None
@@ -33,7 +37,7 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
         launch, close = thread_launcher(ctx.cfg.schedule.cpu_workers + DEVICE_SLOTS)
     sched = Scheduler(launch, ctx.cfg.schedule.cpu_workers, ctx.cfg.schedule.mode == "barrier", ctx.progress)
     try:
-        result = _run_units(ctx, sched)
+        result = _run_units(ctx, sched, plan)
     except BaseException as exc:
         ctx.runlog.finish_run("failed", f"{type(exc).__name__}: {exc}")
         raise
@@ -44,9 +48,9 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None) -> dict:
     return result
 
 
-def _run_units(ctx: RunContext, sched: Scheduler) -> dict:
+def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
     """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], graph, [scale], fuse,
-    then export from the typed results and evaluate (report.html rewritten with the metrics)."""
+    [localize, graph with plan factors, fuse], then export from the typed results and evaluate (report.html rewritten with the metrics)."""
     blocks, run = blocks_of(ctx), sched.submit
 
     def chunks(view_ids) -> dict:  # the render units a prediction reads, by chunk index
@@ -80,13 +84,26 @@ def _run_units(ctx: RunContext, sched: Scheduler) -> dict:
     graph_node = run("graph", partial(graph, ctx), aligns, verifies)
     if ctx.cfg.scale.camera_height_m is not None:  # metric scale from the floor, before fusion
         graph_node = run("scale", partial(scale, ctx), blocks, preds, repairs, graph_node)
-    fuse_ref = sched.result(run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node))
+    fuse_node = run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node)
+    loc_node = None
+    if plan is not None:  # docs/localization.md: fit the first graph's walk, then (optionally) plan factors
+        loc_node = first = run("localize", partial(localize, ctx, plan), blocks, preds, repairs, graph_node, fuse_node)
+        for r in range(ctx.cfg.localize.plan_rounds if ctx.cfg.graph.floorplan_factors else 0):
+            if r:  # block fits again from the last graph, in the first round's map frame
+                loc_node = run("localize", partial(localize, ctx, plan), blocks, preds, repairs, graph_node,
+                               fuse_node, first)
+            graph_node = run("graph", partial(graph, ctx), aligns, verifies, loc_node)
+        if ctx.cfg.graph.floorplan_factors:
+            fuse_node = run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node)
+    fuse_ref = sched.result(fuse_node)
     sched.wait_all()
     refs = [[sched.result(n) for n in nodes] for nodes in (preds, aligns, repairs, verifies, renders)]
     results = collect_results(ctx, blocks, refs[0], refs[1], refs[2], sched.result(graph_node), fuse_ref, cands,
                               refs[3], refs[4])
     report = export_outputs(ctx, results)
+    loc = (write_localization(ctx, plan, sched.result(loc_node), sched.result(graph_node))
+           if loc_node is not None else None)
     metrics = sched.result(run("evaluate", partial(evaluate_against_capture, ctx)))
     if metrics is not None:
         write_run_report(ctx, ctx.out_dir / "reconstruction" / "report.html", report, metrics)
-    return {"summary": report.summary, "metrics": metrics}
+    return {"summary": report.summary, "metrics": metrics, "localization": loc}
