@@ -31,9 +31,13 @@ class StitchConfig(Section):
 
 
 class LevelConfig(Section):
-    method: Literal["complementary", "none"] = Field("complementary", description="complementary filter of "
-                                                     "accelerometer and gyroscope; none = nominal rig frame only")
-    tau_s: float = Field(2.0, gt=0, description="time constant of the complementary filter")
+    method: Literal["window", "complementary", "none"] = Field(
+        "window", description="window = offline: the accelerometer averaged over a Gaussian window of "
+        "window_sigma_s in the gyro-integrated frame (docs/bags.md); complementary = the reference's causal "
+        "filter (tau_s, accel_gate_sigma); none = nominal rig frame only")
+    window_sigma_s: float = Field(5.0, gt=0, description="standard deviation (s) of the Gaussian window of "
+                                  "the window method (truncated at 3 sigma)")
+    tau_s: float = Field(2.0, gt=0, description="time constant of the complementary filter (method complementary)")
     accel_gate_sigma: float = Field(0.2, gt=0, description="accelerometer weight exp(-((|a|-g0)/(sigma g0))^2/2)")
     use_timeshift: bool = Field(True, description="associate IMU samples at t_cam + timeshift_cam_imu "
                                 "(the reference does not)")

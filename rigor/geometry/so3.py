@@ -45,6 +45,21 @@ def so3_exp(omega: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(theta) / theta * W + (1 - np.cos(theta)) / theta**2 * (W @ W)
 
 
+def so3_exp_batch(omega: np.ndarray) -> np.ndarray:
+    """Rodrigues, vectorized: axis-angle vectors ``omega`` (N, 3) rad -> (N, 3, 3) float64 rotations (same
+    convention as :func:`so3_exp`)."""
+    w = np.asarray(omega, dtype=np.float64).reshape(-1, 3)
+    th = np.linalg.norm(w, axis=1)
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W -= np.swapaxes(W, 1, 2)
+    small = th < 1e-8  # series limits: sin(t)/t -> 1, (1 - cos t)/t^2 -> 1/2
+    ts = np.where(small, 1.0, th)
+    a = np.where(small, 1.0, np.sin(ts) / ts)[:, None, None]
+    b = np.where(small, 0.5, (1 - np.cos(ts)) / ts**2)[:, None, None]
+    return np.eye(3) + a * W + b * (W @ W)
+
+
 def so3_log(R: np.ndarray) -> np.ndarray:
     """Inverse of :func:`so3_exp`: (3, 3) rotation -> axis-angle (3,), angle in [0, π]."""
     R = np.asarray(R, dtype=np.float64)

@@ -8,6 +8,16 @@ per IMU sample ``dt = max(t_k - t_{k-1}, 1e-6)``, ``alpha = 1 - exp(-dt / tau)``
 force in the IMU frame: physically *up* at rest. A frame takes the sample nearest its time (ties: the
 earlier one); the time is ``t_cam + timeshift_cam_imu`` unless ``level.use_timeshift`` is off.
 
+Window method (``level.method`` "window", the default; offline, the whole bag is known): the gyroscope is
+integrated once over the stream, ``R_k = R_{k-1} Exp(omega_k min(dt, 0.1))`` (IMU frame at sample k -> a
+drifting reference frame W), the specific force is rotated into W, ``f_W,k = R_k a_k``, and a frame's
+``g_lp`` is the Gaussian-weighted mean of ``f_W`` over ``t_i ± 3 window_sigma_s`` (weights
+``exp(-((t_k - t_i) / sigma)^2 / 2)``, clipped to the stream) brought back to the IMU frame at the frame,
+``R_i^T mean``. Why: in W gravity is constant while the linear acceleration integrates to a velocity change,
+which is bounded for a person walking, so its window mean is ~ dv / (g T) (a turn that fools a 2 s filter
+for its whole duration averages out); the window is symmetric, so a constant gyroscope bias's drift cancels
+to first order; no accelerometer gate is needed (the walking bob averages out). Measured in docs/bags.md.
+
 Levelling rotation (our convention, y down): with ``up = normalize(R_cam0_imu g_lp)`` in cam0 coordinates,
 ``y = -up``, ``z = normalize(e_z - (e_z . y) y)`` (cam0's optical axis made horizontal; e_x if degenerate),
 ``x = y × z``; ``R_cam0_P = [x | y | z]`` and ``R_P_cam0 = R_cam0_P^T``. This is the reference's
@@ -23,8 +33,9 @@ import numpy as np
 
 from rigor.config.capture_in import LevelConfig
 from rigor.geometry.equirect import equirect_dirs
+from rigor.geometry.so3 import so3_exp_batch
 
-VERSION = "1"
+VERSION = "2"
 CONFIG_SECTIONS = ("level",)
 MAX_GYRO_DT_S = 0.1
 
@@ -80,6 +91,44 @@ def complementary_gravity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, 
             out[order[j]] = g
             j += 1
     return out
+
+
+def integrate_gyro(t_s: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+    """``R_W_imu`` (M, 3, 3) float64: the gyro (M, 3) rad/s integrated over ``t_s`` (M,) s from the identity
+    at the first sample (body-frame rates, right-multiplied; steps capped at ``MAX_GYRO_DT_S``)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    h = np.minimum(np.diff(t, prepend=t[0]), MAX_GYRO_DT_S)
+    w = np.asarray(gyro, dtype=np.float64) * h[:, None]
+    inc = so3_exp_batch(w)
+    out = np.empty_like(inc)
+    cur = np.eye(3)
+    for k in range(len(inc)):
+        cur = cur @ inc[k]
+        out[k] = cur
+    return out
+
+
+def window_gravity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_idx: np.ndarray,
+                   cfg: LevelConfig) -> np.ndarray:
+    """``g_lp`` (Q, 3) float64 (IMU frame, m/s^2, up) at the IMU samples ``sample_idx`` (Q,) by the window
+    method (module docstring); inputs as :func:`complementary_gravity`."""
+    t = np.asarray(t_s, dtype=np.float64)
+    R = integrate_gyro(t, gyro)
+    f_W = np.einsum("nij,nj->ni", R, np.asarray(accel, dtype=np.float64))
+    sig = cfg.window_sigma_s
+    out = np.empty((len(sample_idx), 3))
+    for q, i in enumerate(np.asarray(sample_idx, dtype=np.int64)):
+        lo, hi = np.searchsorted(t, [t[i] - 3 * sig, t[i] + 3 * sig], side="left")
+        wt = np.exp(-0.5 * ((t[lo:hi] - t[i]) / sig) ** 2)
+        out[q] = R[i].T @ (wt @ f_W[lo:hi]) / wt.sum()
+    return out
+
+
+def gravity_at(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_idx: np.ndarray,
+               cfg: LevelConfig) -> np.ndarray:
+    """``g_lp`` (Q, 3) by ``cfg.method`` ("window" or "complementary"; module docstring)."""
+    fn = window_gravity if cfg.method == "window" else complementary_gravity
+    return fn(t_s, accel, gyro, sample_idx, cfg)
 
 
 def nearest_sample(t_s: np.ndarray, query_s: np.ndarray) -> np.ndarray:

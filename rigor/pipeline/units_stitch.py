@@ -33,7 +33,7 @@ from rigor.io.capture import Capture, Panorama
 from rigor.io.images import decode_image_bytes as decode
 from rigor.io.images import write_image
 from rigor.io.store import ArtifactStore
-from rigor.method.level import complementary_gravity, level_rotations, nearest_sample, rotate_equirect
+from rigor.method.level import gravity_at, level_rotations, nearest_sample, rotate_equirect
 from rigor.method.stitch import R_S_CAM0, build_maps, stitch
 from rigor.pipeline.stage_keys import StageDecl, unit_key
 from rigor.pipeline.stitch_gt import write_stitched_gt
@@ -92,7 +92,7 @@ def plan_bag(bag_dir: Path, calib: RigCalibration, calib_path: Path, masks: tupl
         check_imu(index, cfg.bag, stamps)
         shift = calib.cam0.timeshift_cam_imu_s if cfg.level.use_timeshift else 0.0
         idx = nearest_sample(index.imu_t_s, stamps + shift)
-        g = complementary_gravity(index.imu_t_s, index.imu_accel, index.imu_gyro, idx, cfg.level)
+        g = gravity_at(index.imu_t_s, index.imu_accel, index.imu_gyro, idx, cfg.level)
         R = level_rotations(g, calib.cam0.T_cam_imu[:3, :3])
     job = BagJob(bag_dir, index, sel, calib, calib_path, masks, R)
     _check_size(job, cfg)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from rigor.geometry.so3 import (matrix_from_quat_xyzw, proj_so3, quat_xyzw_from_matrix, rot_x, rot_y, rot_z,
-                                rotation_angle_deg, so3_exp, so3_log)
+                                rotation_angle_deg, so3_exp, so3_exp_batch, so3_log)
 
 
 def _random_axes(n, seed=0):
@@ -80,3 +80,9 @@ def test_rotation_angle_deg():
     assert rotation_angle_deg(np.eye(3), rot_y(np.radians(30))) == pytest.approx(30.0)
     a = rotation_angle_deg(np.stack([np.eye(3)] * 2), np.stack([rot_x(0.1), rot_z(-0.2)]))
     np.testing.assert_allclose(a, np.degrees([0.1, 0.2]))
+
+
+def test_exp_batch_matches_exp_including_tiny_angles():
+    rng = np.random.default_rng(3)
+    w = np.concatenate([rng.normal(size=(20, 3)), 1e-10 * rng.normal(size=(3, 3)), np.zeros((1, 3))])
+    np.testing.assert_allclose(so3_exp_batch(w), np.stack([so3_exp(x) for x in w]), atol=1e-12)

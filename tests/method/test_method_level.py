@@ -2,8 +2,8 @@ import numpy as np
 
 from rigor.config.capture_in import LevelConfig
 from rigor.geometry.so3 import rot_x, rot_z, so3_exp
-from rigor.method.level import (complementary_gravity, level_rotations, levelling_rotation, nearest_sample,
-                                rotate_equirect)
+from rigor.method.level import (complementary_gravity, gravity_at, integrate_gyro, level_rotations,
+                                levelling_rotation, nearest_sample, rotate_equirect, window_gravity)
 
 
 def test_levelling_rotation_makes_y_down_and_keeps_the_optical_axis_heading():
@@ -66,3 +66,55 @@ def test_rotate_equirect_round_trip():
     inner = slice(12, H - 12)  # the poles resample worst
     assert np.abs(back[inner] - img[inner]).mean() < 0.5
     assert np.abs(rotate_equirect(img, R)[inner] - img[inner]).mean() > 2.0  # the rotation does something
+
+
+def _deg(g: np.ndarray, up: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(g @ up / np.linalg.norm(g) / np.linalg.norm(up), -1, 1))))
+
+
+def test_window_follows_the_gyro_while_the_rig_turns():
+    t = np.arange(0.0, 12.0, 0.005)
+    w = np.array([0.3, 0.0, 0.1])
+    up = np.array([0.0, 0.0, 9.81])
+    acc = np.stack([so3_exp(-w * ti) @ up for ti in t])
+    idx = np.array([0, 1200, len(t) - 1])
+    g = window_gravity(t, acc, np.tile(w, (len(t), 1)), idx, LevelConfig(method="window"))
+    for k, i in enumerate(idx):
+        assert _deg(g[k], acc[i]) < 0.01
+
+
+def test_window_cancels_a_gyro_bias_and_a_walk_s_acceleration():
+    # the rig rests level; the gyro has a constant bias (the reference filter lags by ~ bias tau), and the rig
+    # speeds up to 1 m/s and stops again over 4 s (a 2 s filter reads the push as tilt)
+    t = np.arange(0.0, 30.0, 0.005)
+    up = np.array([0.0, 0.0, 9.81])
+    gyro = np.tile([0.01, 0.0, 0.0], (len(t), 1))
+    acc = np.tile(up, (len(t), 1))
+    push = (t > 13) & (t < 17)
+    acc[push, 0] = np.where(t[push] < 15, 0.5, -0.5)
+    i = np.array([int(np.searchsorted(t, 15.0))])
+    win = window_gravity(t, acc, gyro, i, LevelConfig(method="window"))[0]
+    ref = complementary_gravity(t, acc, gyro, i, LevelConfig())[0]
+    assert _deg(ref, up) > 2.0
+    assert _deg(win, up) < 0.05
+    only_bias = window_gravity(t, np.tile(up, (len(t), 1)), gyro, i, LevelConfig(method="window"))[0]
+    assert _deg(only_bias, up) < 1e-3  # a symmetric window: the bias's drift cancels
+
+
+def test_gravity_at_dispatches_on_the_method():
+    t = np.arange(0.0, 10.0, 0.01)
+    acc = np.tile([0.0, 0.0, 9.81], (len(t), 1))
+    acc[:500, 1] = 3.0  # a sideways push during the first half only
+    gyro = np.zeros_like(acc)
+    i = np.array([499])
+    np.testing.assert_allclose(gravity_at(t, acc, gyro, i, LevelConfig(method="complementary")),
+                               complementary_gravity(t, acc, gyro, i, LevelConfig()))
+    np.testing.assert_allclose(gravity_at(t, acc, gyro, i, LevelConfig()),
+                               window_gravity(t, acc, gyro, i, LevelConfig()))
+
+
+def test_integrate_gyro_constant_rate():
+    t = np.arange(0.0, 2.0, 0.001)
+    w = np.array([0.2, -0.1, 0.4])
+    R = integrate_gyro(t, np.tile(w, (len(t), 1)))
+    np.testing.assert_allclose(R[-1], so3_exp(w * t[-1]), atol=1e-9)
