@@ -9,7 +9,8 @@ cam0; the stitched panorama vs the equirect ray-cast directly at cam0's centre w
 (``levelling_rotation`` of the true up), compared where the stitch covers a pixel.
 
 Usage: ``python bench/bag_quality.py --calib CAMCHAIN [--plan PNG --walk TUM [--duration-s 20] [--scale 0.25] [--width 512]
-[--cam-rate-hz 10] [--imu-rate-hz 1000] [--tau-s 2] [--work DIR]]``.
+[--cam-rate-hz 10] [--imu-rate-hz 1000] [--methods window complementary] [--tau-s 2] [--remap folded two_pass]
+[--seed 0] [--work DIR]]``.
 """
 from __future__ import annotations
 
@@ -85,7 +86,11 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=512, help="equirect width (stitch.width_px)")
     ap.add_argument("--cam-rate-hz", type=float, default=10.0)
     ap.add_argument("--imu-rate-hz", type=float, default=1000.0)
-    ap.add_argument("--tau-s", type=float, nargs="+", default=[2.0], help="levelling time constants to report")
+    ap.add_argument("--tau-s", type=float, nargs="+", default=[2.0], help="complementary filter time constants")
+    ap.add_argument("--methods", nargs="+", default=["window", "complementary"], help="level.method values")
+    ap.add_argument("--remap", nargs="+", default=["folded", "two_pass"], help="stitch.levelling_remap values "
+                    "(stitch agreement of each, with the first method's levelling)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the walk's hand, the IMU noise and the world")
     ap.add_argument("--work", default="/tmp/rigor-bench-bag")
     args = ap.parse_args()
     calib_path = Path(args.calib)
@@ -96,7 +101,7 @@ def main() -> None:
     t0 = time.perf_counter()
     synthesize_bag(work / "bag", calib, masks=masks, world="floorplan" if args.plan else "loop",
                    duration_s=args.duration_s, cam_rate_hz=args.cam_rate_hz, imu_rate_hz=args.imu_rate_hz,
-                   trajectory_tum=args.walk, floorplan=args.plan, scale=args.scale)
+                   trajectory_tum=args.walk, floorplan=args.plan, scale=args.scale, seed=args.seed)
     t_synth = time.perf_counter() - t0
     small = read_kalibr(work / "bag/calib/kalibr_imucam_chain.yaml")
     small_masks = tuple(cv2.imread(str(work / f"bag/calib/mask_cam{i}.png"), cv2.IMREAD_GRAYSCALE) for i in (0, 1))
@@ -104,22 +109,33 @@ def main() -> None:
     renderer = Renderer(world_from_params(json.loads((work / "bag/gt/world.json").read_text())))
     print(f"# {machine()}\n# bag: {len(gt)} frames at {args.cam_rate_hz:g} Hz, IMU {args.imu_rate_hz:g} Hz, fisheye "
           f"{small.cam0.lens.size}, equirect {args.width}x{args.width // 2}, written in {t_synth:.0f} s")
-    for tau in args.tau_s:
-        cfg = load_config("paper", None, {"stitch.width_px": args.width, "level.tau_s": tau})
-        cap_dir = work / f"capture_tau{tau:g}"
-        cap = stitch_bag(work / "bag/rosbag", small, work / "bag/calib/kalibr_imucam_chain.yaml", small_masks, cfg,
-                         ArtifactStore(str(work / "artifacts")), cap_dir)
-        cap = load_capture_json(cap_dir)
+    runs = [("window", None)] * ("window" in args.methods) + [("complementary", t) for t in args.tau_s
+                                                              if "complementary" in args.methods]
+    for n, (method, tau) in enumerate(runs):
+        over = {"stitch.width_px": args.width, "level.method": method, "stitch.levelling_remap": args.remap[0]}
+        over.update({"level.tau_s": tau} if tau else {})
+        name = method + (f" tau {tau:g} s" if tau else "")
+        cap = _stitched(work, small, small_masks, over, name.replace(" ", "_"))
         err = level_errors_deg(cap, gt)
-        print(f"tau {tau:g} s: levelling error over {len(err)} panoramas: median {np.median(err):.3f} deg, "
+        print(f"{name}: levelling error over {len(err)} panoramas: median {np.median(err):.3f} deg, "
               f"p95 {np.percentile(err, 95):.3f} deg, max {err.max():.3f} deg")
-        if tau == args.tau_s[0]:
-            maps = build_maps(small, cfg.stitch, small_masks)
+        for remap in args.remap if n == 0 else ():
+            over["stitch.levelling_remap"] = remap
+            cap = _stitched(work, small, small_masks, over, f"{name.replace(' ', '_')}_{remap}")
+            maps = build_maps(small, load_config("paper", None, over).stitch, small_masks)
             full, seam = stitch_agreement(cap, gt, renderer, maps)
-            print(f"stitched vs direct equirect (GT levelling), mean |diff| 0-255: covered pixels median "
-                  f"{np.median(full):.2f} (max {full.max():.2f}), seam median {np.nanmedian(seam):.2f} "
-                  f"(max {np.nanmax(seam):.2f}); coverage {maps.coverage.mean():.4f}")
+            print(f"  stitch {remap}: stitched vs direct equirect (GT levelling), mean |diff| 0-255: covered "
+                  f"pixels median {np.median(full):.2f} (max {full.max():.2f}), seam median "
+                  f"{np.nanmedian(seam):.2f} (max {np.nanmax(seam):.2f}); coverage {maps.coverage.mean():.4f}")
 
+
+def _stitched(work: Path, small, small_masks, over: dict, name: str):
+    """Stitch the bench's bag with config overrides ``over`` into ``work/capture_<name>``; its Capture."""
+    cfg = load_config("paper", None, over)
+    cap_dir = work / f"capture_{name}"
+    stitch_bag(work / "bag/rosbag", small, work / "bag/calib/kalibr_imucam_chain.yaml", small_masks, cfg,
+               ArtifactStore(str(work / "artifacts")), cap_dir)
+    return load_capture_json(cap_dir)
 
 if __name__ == "__main__":
     main()

@@ -1,9 +1,13 @@
 """Benchmark: stitching one panorama from a bag frame on one core (issue 10, Show).
 
-Per panorama: JPEG decode of both fisheye images, the stitch (two ``cv2.remap`` with the fixed-point maps
-built once per calibration + the inverse-distance blend), and the levelling (one equirect-to-equirect remap
-whose map is computed per frame, since the rotation changes every frame); against the plain ``cv2.remap``
-of the same two maps, in the same run. The fisheye images are ray-cast once from the loop world through the
+Per panorama, both paths of ``stitch.levelling_remap``: two_pass = JPEG decode of both fisheye images, the
+stitch (two ``cv2.remap`` with the fixed-point maps built once per calibration + the inverse-distance blend)
+and the levelling (one equirect-to-equirect remap whose map is computed per frame); folded = decode and one
+remap per camera straight into the levelled equirect, its maps computed per frame on the coarse grid
+(``rigor.method.stitch_folded``); each copied into an output array as the stage does. Against the plain
+``cv2.remap`` of the two-pass maps, in the same run; and the pixel difference of the folded path against
+the same with a coarse step below one pixel (exact per-pixel maps) and against the two-pass path. The
+fisheye images are ray-cast once from the loop world through the
 calibration (``rigor.synthetic.bag_writer.render_fisheye``) and JPEG-encoded at quality 90.
 ``cv2.setNumThreads(1)`` and numpy on one thread: one core.
 
@@ -22,13 +26,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import machine, median_ms  # noqa: E402
+from bench.common import machine  # noqa: E402
 from rigor.config.capture_in import StitchConfig  # noqa: E402
 from rigor.geometry.so3 import rot_x, rot_z  # noqa: E402
 from rigor.io.calib import read_kalibr  # noqa: E402
 from rigor.io.images import encode_jpeg  # noqa: E402
 from rigor.method.level import levelling_rotation, rotate_equirect  # noqa: E402
 from rigor.method.stitch import R_S_CAM0, build_maps, equirect_size, remap_pair, stitch  # noqa: E402
+from rigor.method.stitch_folded import build_folded, coarse_maps, stitch_levelled  # noqa: E402
 
 
 def fisheye_jpegs(calib, masks) -> list[bytes]:
@@ -51,6 +56,20 @@ def fisheye_jpegs(calib, masks) -> list[bytes]:
     return out
 
 
+def interleaved_ms(fns: dict, runs: int) -> dict[str, list[float]]:
+    """Wall times (ms) of each function over ``runs`` rounds, one call of each per round after a warm-up
+    call, so that every variant sees the same load of a shared machine."""
+    out = {k: [] for k in fns}
+    for k, fn in fns.items():
+        fn()
+    for _ in range(runs):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            out[k].append(1000.0 * (time.perf_counter() - t0))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calib", required=True, help="Kalibr camchain (mask_cam0/1.png beside it are used)")
@@ -69,6 +88,7 @@ def main() -> None:
     t0 = time.perf_counter()
     maps = build_maps(calib, cfg, tuple(masks))
     t_maps = time.perf_counter() - t0
+    W, H = equirect_size(calib, cfg)
     jpegs = fisheye_jpegs(calib, masks)
     imgs = [cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_COLOR) for j in jpegs]
     R_P_cam0 = levelling_rotation(rot_x(np.radians(9.0)) @ rot_z(np.radians(-6.0)) @ np.array([0.0, 1.0, 0.0]))
@@ -80,18 +100,35 @@ def main() -> None:
 
     def full():
         a, b = decode()
-        return rotate_equirect(stitch(maps, a, b), R_S_P)
+        out[:] = rotate_equirect(stitch(maps, a, b), R_S_P)
 
-    rows = {"decode both JPEGs": median_ms(decode, args.runs),
-            "stitch (2 remaps + blend)": median_ms(lambda: stitch(maps, *imgs), args.runs),
-            "level (map + remap)": median_ms(lambda: rotate_equirect(eq, R_S_P), args.runs),
-            "total per panorama": median_ms(full, args.runs),
-            "plain cv2.remap x2, same maps": median_ms(lambda: remap_pair(maps, *imgs), args.runs)}
-    W, H = equirect_size(calib, cfg)
+    fs = build_folded(calib, cfg, tuple(masks))
+    out = np.empty((H, W, 3), np.uint8)  # the stage copies each panorama into its chunk array: so do both here
+
+    def folded():
+        a, b = decode()
+        stitch_levelled(fs, a, b, R_S_P, out=out)
+
+    exact = rotate_equirect(stitch(maps, *imgs), R_S_P)
+    fold = stitch_levelled(fs, *imgs, R_S_P)
+    fold1 = stitch_levelled(build_folded(calib, cfg.model_copy(update={"coarse_step_deg": 1e-6}), tuple(masks)),
+                            *imgs, R_S_P)
+    fns = {"decode both JPEGs": decode,
+           "stitch (2 remaps + blend)": lambda: stitch(maps, *imgs),
+           "level (map + remap)": lambda: rotate_equirect(eq, R_S_P),
+           "total per panorama, two_pass": full,
+           "folded: coarse maps only": lambda: coarse_maps(fs, R_S_P),
+           "total per panorama, folded": folded,
+           "plain cv2.remap x2, same maps": lambda: remap_pair(maps, *imgs)}
+    times = interleaved_ms(fns, args.runs)
     print(f"# {machine()}\n# cameras {calib.cam0.lens.size}, equirect {W}x{H}, one core (cv2 threads 1), "
-          f"maps built once in {t_maps:.2f} s, median of {args.runs}")
-    for k, v in rows.items():
-        print(f"{k:32s} {v:8.1f} ms")
+          f"maps built once in {t_maps:.2f} s; interleaved runs: median (min) of {args.runs}")
+    for k, v in times.items():
+        print(f"{k:36s} {np.median(v):8.1f} ms  ({min(v):.1f})")
+    for name, (x, y) in {"folded vs folded at step 1 (exact maps)": (fold, fold1),
+                         "folded vs two_pass": (fold, exact), "folded step 1 vs two_pass": (fold1, exact)}.items():
+        d = np.abs(x.astype(np.int16) - y.astype(np.int16)).mean(axis=2)
+        print(f"{name:40s} |diff| 0-255: mean {d.mean():.3f}, p99 {np.percentile(d, 99):.2f}, max {d.max():.1f}")
 
 
 if __name__ == "__main__":

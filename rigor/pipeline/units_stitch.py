@@ -35,6 +35,7 @@ from rigor.io.images import write_image
 from rigor.io.store import ArtifactStore
 from rigor.method.level import gravity_at, level_rotations, nearest_sample, rotate_equirect
 from rigor.method.stitch import R_S_CAM0, build_maps, stitch
+from rigor.method.stitch_folded import build_folded, stitch_levelled
 from rigor.pipeline.stage_keys import StageDecl, unit_key
 from rigor.pipeline.stitch_gt import write_stitched_gt
 
@@ -139,8 +140,12 @@ def stitch_chunk(job: BagJob, cfg: RigorConfig, store: ArtifactStore, maps_fn, f
             if sizes != [tuple(job.calib.cam0.lens.size), tuple(job.calib.cam1.lens.size)]:
                 raise CaptureError(f"{bag_file(job.bag_dir)}: frame at {job.stamps_s[f]:.6f} s has images "
                                    f"{sizes}, the calibration {job.calib_path} other sizes")
-            s = stitch(maps, i0, i1)
-            eq[k] = rotate_equirect(s, R_S_CAM0 @ job.R_P_cam0[f].T) if cfg.level.method != "none" else s
+            R_S_P = R_S_CAM0 @ job.R_P_cam0[f].T  # identity when level.method is none
+            if cfg.stitch.levelling_remap == "folded":
+                stitch_levelled(maps, i0, i1, R_S_P, out=eq[k])
+            else:
+                s = stitch(maps, i0, i1)
+                eq[k] = rotate_equirect(s, R_S_P) if cfg.level.method != "none" else s
             ok[k] = True
         return {"equirect": eq, "ok": ok}, {"frames": frames}, {"frames": len(frames), "bad": int((~ok).sum())}
 
@@ -156,7 +161,8 @@ def stitch_bag(bag_dir: str | Path, calib: RigCalibration, calib_path: str | Pat
 
     def maps_fn():
         if "maps" not in cache:
-            cache["maps"] = build_maps(job.calib, cfg.stitch, job.masks)
+            build = build_folded if cfg.stitch.levelling_remap == "folded" else build_maps
+            cache["maps"] = build(job.calib, cfg.stitch, job.masks)
         return cache["maps"]
 
     n = len(job.sel.cam0)

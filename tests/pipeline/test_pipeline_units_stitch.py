@@ -44,15 +44,15 @@ def test_capture_of_a_bag(bag, tmp_path):
 
 def test_rerun_reuses_and_a_killed_stitch_resumes(bag, tmp_path, monkeypatch):
     calls = {"n": 0, "fail_at": 3}
-    real = units.stitch
+    real = units.stitch_levelled  # the default path (stitch.levelling_remap: folded)
 
-    def counting(*a):
+    def counting(*a, **kw):
         calls["n"] += 1
         if calls["n"] == calls["fail_at"]:
             raise KeyboardInterrupt("killed")
-        return real(*a)
+        return real(*a, **kw)
 
-    monkeypatch.setattr(units, "stitch", counting)
+    monkeypatch.setattr(units, "stitch_levelled", counting)
     with pytest.raises(KeyboardInterrupt):
         _stitch(bag, tmp_path)
     assert not (tmp_path / "cap").exists()  # nothing half-written
@@ -62,9 +62,22 @@ def test_rerun_reuses_and_a_killed_stitch_resumes(bag, tmp_path, monkeypatch):
     calls["n"] = 0
     _stitch(bag, tmp_path, out="cap2")
     assert calls["n"] == 0  # a re-run never re-stitches
-    changed = load_config("paper", None, {"stitch.width_px": 64, "bag.frames_per_chunk": 2, "level.tau_s": 1.0})
+    changed = load_config("paper", None, {"stitch.width_px": 64, "bag.frames_per_chunk": 2,
+                                                 "level.window_sigma_s": 2.0})
     _stitch(bag, tmp_path, out="cap3", cfg=changed)
     assert calls["n"] == cap.n_panoramas  # a level change re-stitches everything
+
+
+def test_the_two_pass_path_is_one_setting_away(bag, tmp_path):
+    import cv2
+
+    two = load_config("paper", None, {"stitch.width_px": 64, "bag.frames_per_chunk": 2,
+                                      "stitch.levelling_remap": "two_pass"})
+    a, b = _stitch(bag, tmp_path), _stitch(bag, tmp_path, out="cap2", cfg=two)
+    pa, pb = (load_capture_json(tmp_path / d) for d in ("cap", "cap2"))
+    assert list(pa.timestamps()) == list(pb.timestamps()) and a.n_panoramas == b.n_panoramas
+    ia, ib = (cv2.imread(str(c.path_of(c.panoramas[2]))).astype(np.float32) for c in (pa, pb))
+    assert 0.0 < np.abs(ia - ib).mean() < 10.0  # 0-255: one bilinear interpolation less, 5.6° pixels
 
 
 def test_calibration_of_another_size_is_refused(bag, tmp_path):
