@@ -28,12 +28,23 @@ class StitchConfig(Section):
     fov_deg: float = Field(195.0, gt=90, lt=360, description="field of view of each fisheye; rays beyond half "
                            "of it from the optical axis are not taken from that camera")
     sphere_radius_m: float = Field(10.0, gt=0, description="virtual sphere that moves cam0 rays to cam1")
+    levelling_remap: Literal["folded", "two_pass"] = Field(
+        "folded", description="folded = one remap per camera straight into the levelled equirect, its maps "
+        "computed per frame on a coarse grid (coarse_step_deg) and upsampled; two_pass = stitch in the rig frame "
+        "with maps built once, then rotate the equirect (exact maps, one more bilinear interpolation)")
+    coarse_step_deg: float = Field(1.0, gt=0, description="folded path: spacing (deg of longitude) of the "
+                                   "coarse grid its per-frame maps are computed on, floor(W deg / 360) pixels "
+                                   "(8 at 2944 px wide; below 1 px: every pixel, exact maps)")
 
 
 class LevelConfig(Section):
-    method: Literal["complementary", "none"] = Field("complementary", description="complementary filter of "
-                                                     "accelerometer and gyroscope; none = nominal rig frame only")
-    tau_s: float = Field(2.0, gt=0, description="time constant of the complementary filter")
+    method: Literal["window", "complementary", "none"] = Field(
+        "window", description="window = offline: the accelerometer averaged over a Gaussian window of "
+        "window_sigma_s in the gyro-integrated frame (docs/bags.md); complementary = the reference's causal "
+        "filter (tau_s, accel_gate_sigma); none = nominal rig frame only")
+    window_sigma_s: float = Field(5.0, gt=0, description="standard deviation (s) of the Gaussian window of "
+                                  "the window method (truncated at 3 sigma)")
+    tau_s: float = Field(2.0, gt=0, description="time constant of the complementary filter (method complementary)")
     accel_gate_sigma: float = Field(0.2, gt=0, description="accelerometer weight exp(-((|a|-g0)/(sigma g0))^2/2)")
     use_timeshift: bool = Field(True, description="associate IMU samples at t_cam + timeshift_cam_imu "
                                 "(the reference does not)")
