@@ -81,6 +81,7 @@ class Scheduler:
     def __init__(self, launch: Launch, cpu_workers: int, barrier: bool = False,
                  progress: Callable[[str, int, int], None] | None = None):
         self._launch, self._cpu_workers, self._barrier, self._progress = launch, max(1, cpu_workers), barrier, progress
+        self._announced: set[str] = set()
         self._ready: dict[bool, list] = {True: [], False: []}  # device lane?, heap of (rank, node)
         self._running = {True: 0, False: 0}
         self._waiting: list[Node] = []
@@ -143,6 +144,10 @@ class Scheduler:
     def _start(self, node: Node, device: bool) -> None:
         self._running[device] += 1
         self._in_flight += 1
+        counts = self._counts[node.stage]
+        if self._progress and counts[0] == 0 and node.stage not in self._announced:  # the stage's clock starts
+            self._announced.add(node.stage)
+            self._progress(node.stage, 0, counts[1])
         try:
             fut = self._launch(node.stage, node.fn, tuple(_resolve(a) for a in node.args))
         except BaseException as exc:  # the launcher itself failed: the unit failed
