@@ -5,6 +5,7 @@ ignored on purpose: an equirect's columns are longitudes and must not be rotated
 """
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 from pathlib import Path
@@ -67,17 +68,12 @@ def checked_image_size(path: str | os.PathLike) -> tuple[int, int]:
     not empty and a PNG / JPEG ends with its end marker), reading only the file's head and tail: the
     capture check runs it on every file before the first unit, so a truncated file fails in seconds."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            head = f.read(len(_PNG_MAGIC))
-            f.seek(0, os.SEEK_END)
-            n = f.tell()
-            f.seek(max(0, n - _TAIL))
-            tail = f.read()
-    except FileNotFoundError as exc:
-        raise CaptureError(f"{path}: image file not found") from exc
-    except OSError as exc:
-        raise CaptureError(f"{path}: cannot read the image file ({exc.strerror})") from exc
+    with _reading(path), open(path, "rb") as f:
+        head = f.read(len(_PNG_MAGIC))
+        f.seek(0, os.SEEK_END)
+        n = f.tell()
+        f.seek(max(0, n - _TAIL))
+        tail = f.read()
     if not n:
         raise CaptureError(f"{path}: image file is empty (0 bytes)")
     _check_complete(path, head, tail)
@@ -110,13 +106,20 @@ def write_image(path: str | os.PathLike, rgb: np.ndarray) -> None:
             tmp.unlink()
 
 
-def _read_bytes(path: Path) -> bytes:
+@contextlib.contextmanager
+def _reading(path: Path):
+    """Reading an image file: a missing or unreadable file is a one-line CaptureError naming it."""
     try:
-        data = path.read_bytes()
+        yield
     except FileNotFoundError as exc:
         raise CaptureError(f"{path}: image file not found") from exc
     except OSError as exc:
         raise CaptureError(f"{path}: cannot read the image file ({exc.strerror})") from exc
+
+
+def _read_bytes(path: Path) -> bytes:
+    with _reading(path):
+        data = path.read_bytes()
     if not data:
         raise CaptureError(f"{path}: image file is empty (0 bytes)")
     return data
