@@ -3,6 +3,7 @@
 Prints the URL; Ctrl-C stops the server cleanly."""
 from __future__ import annotations
 
+import signal
 import time
 from pathlib import Path
 
@@ -23,6 +24,9 @@ def run(args) -> int:
     from rigor.viewer.scene import load_scene
     from rigor.viewer.server import serve
 
+    # Ctrl-C must stop the server even when the parent started us with SIGINT ignored (a background job of a
+    # non-interactive shell does): Python then installs no KeyboardInterrupt handler of its own.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     scene = load_scene(args.run_dir, args.max_points, args.plan, args.plan_resolution_m)
     server = serve(scene, args.host, args.port, max_cameras=args.max_cameras)
     try:

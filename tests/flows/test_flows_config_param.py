@@ -49,7 +49,7 @@ def test_the_flow_receives_the_config_object_or_a_validated_mapping(prefect_harn
 
     seen: list = []
     monkeypatch.setattr(fr, "prepare_run", lambda capture, out, cfg, store, force: seen.append(cfg) or "ctx")
-    monkeypatch.setattr(fr, "run_recipe", lambda ctx, launch: {"summary": {}})
+    monkeypatch.setattr(fr, "run_recipe", lambda ctx, launch, plan=None: {"summary": {}})
     cfg = load_config("fast", None, {"predictor.simulated.noise": "gentle"})
     fr.reconstruct_sequence("cap", str(tmp_path), cfg)
     assert seen[-1] is cfg  # no dict round trip
