@@ -6,9 +6,8 @@ a loop edge ``Z`` mapping block i into block j says ``G_i = G_j Z`` (⇔ ``Z G_i
 residual). gtsam's ``BetweenFactor(X_p, X_q, M)`` penalises ``Local(M, X_p^{-1} X_q)``, so a sequential edge
 is ``Between(X_{k-1}, X_k, S_{k-1,k})`` and a loop edge is ``Between(X_j, X_i, Z)``.
 
-This module is the only place that touches ``gtsam.Similarity3``, whose convention differs from ours:
-``transformFrom(p) = s (R p + t_g)`` and ``matrix() = [[R, t_g], [0, 1/s]]``. Ours is ``x -> s R x + t``,
-so ``t_g = t / s``. Its tangent vector is ``[ω(3), u(3), λ = log s]``.
+``gtsam.Similarity3``'s convention differs from ours; rigor.method.graph_priors owns the conversion (and
+the gauge and scale priors).
 
 Issue 15 ("no accepted loop may make a walk worse"), docs/method.md "Pose graph":
 
@@ -22,7 +21,9 @@ Issue 15 ("no accepted loop may make a walk worse"), docs/method.md "Pose graph"
 
 ``fix_scale``: every node gets a prior that pins its log-scale to the chain's (sigma 1e-6 on λ, 1e6 on
 the rest), i.e. the scales of the dead-reckoning chain are kept and only rotation and translation move —
-the reference's "zero the σ update" formulation, as a soft constraint.
+the reference's "zero the σ update" formulation, as a soft constraint. Scale priors (a metric predictor's
+``scale_prior_sigma_log``, or per-block floor heights, rigor.method.scale) make the walk's scale the blocks'
+robust mean instead of block 0's.
 """
 from __future__ import annotations
 
@@ -39,10 +40,12 @@ from rigor.config.stages import GraphConfig
 from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3
-from rigor.geometry.so3 import proj_so3, rotation_angle_deg
+from rigor.geometry.so3 import rotation_angle_deg
 from rigor.method.graph_consistency import DOF, consistent_loops
 from rigor.method.graph_information import AlignEvidence, EdgeSigmas, loop_sigmas, sequential_sigmas
-from rigor.method.graph_plan import PlanFactors, add_plan_factors
+from rigor.method.graph_plan import PlanFactors
+from rigor.method.graph_priors import (ScalePriors, add_priors, chain_at_prior_scale, scale_priors,
+                                        sim3_from_gtsam, sim3_to_gtsam)
 
 log = logging.getLogger(__name__)
 
@@ -51,25 +54,9 @@ log = logging.getLogger(__name__)
 VERSION = "3"
 CONFIG_SECTIONS = ("graph",)
 
-_GAUGE_SIGMA = 1e-6
-_FREE_SIGMA = 1e6
-_SCALE_PRIOR_HUBER_K = 3.0
-
 
 class PoseGraphError(RigorError):
     """The pose graph's input is unusable (shapes, non-finite transforms, bad edge indices or weights)."""
-
-
-def sim3_to_gtsam(S: Sim3) -> gtsam.Similarity3:
-    """Our ``Sim3(s, R, t)`` (x -> s R x + t) -> the same map as a ``gtsam.Similarity3(R, t / s, s)``."""
-    return gtsam.Similarity3(gtsam.Rot3(np.asarray(S.R, dtype=np.float64)),
-                             np.asarray(S.t, dtype=np.float64) / S.s, float(S.s))
-
-
-def sim3_from_gtsam(g: gtsam.Similarity3) -> Sim3:
-    """``gtsam.Similarity3`` (p -> s (R p + t_g)) -> our ``Sim3(s, R, s t_g)``."""
-    s = float(g.scale())
-    return Sim3(s, proj_so3(np.asarray(g.rotation().matrix())), s * np.asarray(g.translation(), dtype=np.float64))
 
 
 @dataclass(frozen=True)
@@ -168,34 +155,11 @@ def _loop_noise(sig: EdgeSigmas, robust_loss: str, robust_k: float):
     return gtsam.noiseModel.Robust.Create(kernel[robust_loss].Create(robust_k), base)
 
 
-def _add_priors(graph, init: list[Sim3], cfg: GraphConfig, plan: PlanFactors | None = None,
-                robust: bool = True) -> None:
-    """Gauge and scale priors. Gauge: block 0's pose (with ``scale_prior_sigma_log`` > 0 only its rotation
-    and translation). ``fix_scale``: every node's log-scale pinned to the chain's. ``scale_prior_sigma_log``:
-    every node's log-scale ~ N(0, sigma) in the world frame (each block of a metric predictor is metric up
-    to sigma), under a Huber kernel, so the walk's scale is the blocks' robust mean, not block 0's alone."""
-    metric = cfg.scale_prior_sigma_log > 0 and not cfg.fix_scale
-    if plan is not None:  # the plan fixes x, y, yaw; block 0 keeps height, tilt (and scale) (graph_plan.py)
-        add_plan_factors(graph, plan, init, X, sim3_from_gtsam, robust)
-    else:
-        gauge = np.array([_GAUGE_SIGMA] * 6 + [_FREE_SIGMA if metric else _GAUGE_SIGMA])
-        graph.add(gtsam.PriorFactorSimilarity3(X(0), gtsam.Similarity3(), gtsam.noiseModel.Diagonal.Sigmas(gauge)))
-    if not (cfg.fix_scale or metric):
-        return
-    lam = _GAUGE_SIGMA if cfg.fix_scale else cfg.scale_prior_sigma_log
-    pin = gtsam.noiseModel.Diagonal.Sigmas(np.array([_FREE_SIGMA] * 6 + [lam]))
-    if metric:  # Huber: a block whose scale is off by > 3 sigma pulls linearly, not quadratically (robust mean)
-        pin = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(_SCALE_PRIOR_HUBER_K), pin)
-    for k, G in enumerate(init):
-        mean = G if cfg.fix_scale else Sim3(1.0, G.R, G.t)  # only the log-scale is constrained
-        graph.add(gtsam.PriorFactorSimilarity3(X(k), sim3_to_gtsam(mean), pin))
-
-
 def _graph(sequential: list[Sim3], seq_sig: list[EdgeSigmas], loops: list[tuple[LoopEdge, EdgeSigmas]],
-           init: list[Sim3], cfg: GraphConfig, robust_loss: str, plan: PlanFactors | None = None
-           ) -> gtsam.NonlinearFactorGraph:
+           init: list[Sim3], cfg: GraphConfig, robust_loss: str, priors: ScalePriors | None,
+           plan: PlanFactors | None = None) -> gtsam.NonlinearFactorGraph:
     graph = gtsam.NonlinearFactorGraph()
-    _add_priors(graph, init, cfg, plan, robust_loss != "none")
+    add_priors(graph, init, cfg, priors, plan, robust_loss != "none")
     for k, (S, sig) in enumerate(zip(sequential, seq_sig), start=1):
         graph.add(gtsam.BetweenFactorSimilarity3(X(k - 1), X(k), sim3_to_gtsam(S),
                                                  gtsam.noiseModel.Diagonal.Sigmas(sig.total())))
@@ -215,7 +179,7 @@ def _lm(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iters: int)
 
 
 def _solve(sequential: list[Sim3], seq_sig: list[EdgeSigmas], loops: list[tuple[LoopEdge, EdgeSigmas]],
-           init: list[Sim3], cfg: GraphConfig, plan: PlanFactors | None = None
+           init: list[Sim3], cfg: GraphConfig, priors: ScalePriors | None, plan: PlanFactors | None = None
            ) -> tuple[list[Sim3], int, float, float]:
     """LM from the chain ``init``: (G with the gauge re-fixed exactly, iterations, error before, after).
 
@@ -224,34 +188,38 @@ def _solve(sequential: list[Sim3], seq_sig: list[EdgeSigmas], loops: list[tuple[
     metres of drift at a whitened residual of ~100 and all but ignores it (a local minimum), although the
     check found it consistent with the chain's uncertainty. Without the check the kernel starts at the chain
     (it is then the only defence). The gauge is re-fixed rigidly: ``G_0`` becomes ``Sim3(s_0, I, 0)``
-    (``s_0`` = 1 unless metric scale priors); with plan factors it is not (the plan fixes the world)."""
+    (``s_0`` = 1 unless scale priors act); with plan factors it is not (the plan fixes the world)."""
     values = gtsam.Values()
     for k, G in enumerate(init):
         values.insert(X(k), sim3_to_gtsam(G))
-    graph = _graph(sequential, seq_sig, loops, init, cfg, cfg.robust_loss, plan)
+    graph = _graph(sequential, seq_sig, loops, init, cfg, cfg.robust_loss, priors, plan)
     start, iters = values, 0
     if cfg.robust_loss != "none" and cfg.consistency and (loops or plan is not None):
-        start, iters = _lm(_graph(sequential, seq_sig, loops, init, cfg, "none", plan), values, cfg.max_iters)
+        start, iters = _lm(_graph(sequential, seq_sig, loops, init, cfg, "none", priors, plan), values,
+                           cfg.max_iters)
     result, more = _lm(graph, start, cfg.max_iters)
     G = [sim3_from_gtsam(result.atSimilarity3(X(k))) for k in range(len(init))]
     if plan is not None:
         return G, iters + more, float(graph.error(values)), float(graph.error(result))
-    s0 = G[0].s if cfg.scale_prior_sigma_log > 0 and not cfg.fix_scale else 1.0
+    s0 = G[0].s if priors is not None else 1.0
     W = Sim3(s0, np.eye(3), np.zeros(3)) @ G[0].inverse()
     G = [Sim3(s0, np.eye(3), np.zeros(3))] + [W @ g for g in G[1:]]
     return G, iters + more, float(graph.error(values)), float(graph.error(result))
 
 
 def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: GraphConfig,
-                        evidence: list[AlignEvidence] | None = None, plan: PlanFactors | None = None) -> GraphResult:
+                        evidence: list[AlignEvidence] | None = None, plan: PlanFactors | None = None,
+                        scale: ScalePriors | None = None) -> GraphResult:
     """Optimise block -> world similarities from K-1 sequential edges and verified loop edges.
 
     ``sequential[k-1] = S_{k-1,k}`` maps block k into block k-1; ``evidence[k-1]`` is its alignment record
     (None: floors only). Initial estimate: the chain. Loops go through the consistency check, the solve and
     the pruning rounds (module docstring); without loops left the chain is returned as is (iterations 0).
-    After LM the gauge is re-fixed exactly: ``G_0 = I`` (with ``scale_prior_sigma_log``: ``s_0 I``). With
+    After LM the gauge is re-fixed exactly: ``G_0 = I`` (with scale priors: ``s_0 I``). With
     ``plan`` (graph_plan.py) the plan factors enter every solve and G keeps the world frame of
-    ``plan.T_map_world`` (no re-fixing). With plan factors or the scale gauge a solve runs even without loops.
+    ``plan.T_map_world`` (no re-fixing). ``scale``: measured per-block scale priors (e.g. the floors of
+    rigor.method.scale), in place of the metric predictor's ``scale_prior_sigma_log``; LM then starts from
+    the chain scaled to their median level. With plan factors or scale priors a solve runs even without loops.
     """
     K = _check(sequential, loops, evidence)
     init = chain(sequential)
@@ -261,9 +229,12 @@ def optimize_pose_graph(sequential: list[Sim3], loops: list[LoopEdge], cfg: Grap
     consistent = set(active)
     G, iters, e0, e1, solves = init, 0, 0.0, 0.0, 0
     bound = float(chi2.ppf(cfg.prune_quantile, DOF))
-    always = plan is not None or (cfg.scale_prior_sigma_log > 0 and not cfg.fix_scale)  # priors act without loops
+    priors = scale_priors(cfg, K, scale)
+    start = chain_at_prior_scale(init, priors if scale is not None else None)  # measured priors only
+    always = plan is not None or priors is not None  # priors act without loops
     while active or (always and solves == 0):
-        G, iters, e0, e1 = _solve(sequential, seq_sig, [(loops[a], loop_sig[a]) for a in active], init, cfg, plan)
+        G, iters, e0, e1 = _solve(sequential, seq_sig, [(loops[a], loop_sig[a]) for a in active], start, cfg,
+                                  priors, plan)
         solves += 1
         if not active:
             break

@@ -1,15 +1,23 @@
 """Metric scale from the floor (``scale`` stage, beyond the paper): for a non-metric predictor, the known
-camera height above the floor fixes the walk's scale before fusion.
+camera height above the floor fixes the walk's scale.
 
-Per block, the floor is fitted to the block's own points that lie steeply below its cameras (rays at least
-``min_down_angle_deg`` below the horizon, world "down" = +y, the gravity axis of block 0's panorama frame):
-RANSAC over planes whose normal is within ``max_tilt_deg`` of down, inliers within ``inlier_ratio`` of the
-candidates' 90th-percentile drop below their cameras (the floor is the lowest surface), then a least-squares
-refit; only candidates whose drop is within ``drop_band`` of that percentile are fitted (every point of a
-level floor lies one camera height below the camera that sees it; wall bases lie higher). The block's camera height is the median distance
-of its owned view centres above its plane (world units). The walk's height is the median over the blocks
-that found a floor, and every block transform is scaled about the world origin by
-``camera_height_m / height``; fewer than ``min_blocks`` floors is a :class:`FloorNotFoundError`.
+Per block, the floor is fitted to the block's own points that lie steeply below its cameras, in the block's
+own frame (rays at least ``min_down_angle_deg`` below the horizon; "down" = +y, the gravity axis of the
+block's first view, a level view of a gravity-aligned panorama): RANSAC over planes whose normal is within
+``max_tilt_deg`` of down, inliers within ``inlier_ratio`` of the candidates' 90th-percentile drop below their
+cameras (the floor is the lowest surface), then a least-squares refit; only candidates whose drop is within
+``drop_band`` of that percentile are fitted (every point of a level floor lies one camera height below the
+camera that sees it; wall bases lie higher). The block's camera height ``h_k`` is the median distance of its
+owned view centres above its plane (block units). Fewer than ``min_blocks`` floors is a
+:class:`FloorNotFoundError`.
+
+Two ways to use them (``block_sigma_log``):
+
+- > 0 (default): every block's log-scale gets a prior at ``log(camera_height_m / h_k)`` in the pose graph
+  (:func:`floor_priors`, rigor.method.graph_priors), so a chain whose scale drifts is corrected block by block;
+- 0: one factor after the graph, ``camera_height_m`` / the median world height ``s_k h_k`` of the blocks
+  (:func:`floor_scale`), every block transform scaled about the world origin (the first cut: it cannot undo
+  a drifting scale).
 """
 from __future__ import annotations
 
@@ -21,11 +29,12 @@ from rigor.config.stages import ScaleConfig
 from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3
+from rigor.method.graph_priors import ScalePriors
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes.
-VERSION = "1"
+VERSION = "2"
 CONFIG_SECTIONS = ("scale",)
-DOWN = np.array([0.0, 1.0, 0.0])  # world = block 0's OpenCV frame of a gravity-aligned panorama: y down
+DOWN = np.array([0.0, 1.0, 0.0])  # a block's frame: the OpenCV frame of a level view: y down
 DROP_PERCENTILE = 90.0  # the floor is the lowest surface below the cameras: its drop sets the inlier scale
 
 
@@ -113,15 +122,34 @@ def block_floor(block: int, X_world: np.ndarray, centres: np.ndarray, own_centre
     return BlockFloor(block, height, int(len(P)), int(inl.sum()), tilt)
 
 
-def floor_scale(floors: list[BlockFloor], cfg: ScaleConfig) -> FloorScale:
-    """The walk's scale from the blocks' floors (median height over the blocks that found one)."""
-    h = np.array([f.height for f in floors if np.isfinite(f.height) and f.height > 0])
-    if len(h) < cfg.min_blocks:
+def _heights(floors: list[BlockFloor], cfg: ScaleConfig, scales: list[float] | None = None) -> np.ndarray:
+    """Camera heights (NaN where none) of ``floors``, times the blocks' world ``scales``; a
+    :class:`FloorNotFoundError` when fewer than ``min_blocks`` blocks found a floor."""
+    h = np.array([f.height if np.isfinite(f.height) and f.height > 0 else np.nan for f in floors])
+    if scales is not None:
+        h = h * np.asarray(scales, dtype=np.float64)
+    n = int(np.isfinite(h).sum())
+    if n < cfg.min_blocks:
         raise FloorNotFoundError(
-            f"scale.camera_height_m: a floor was found below the cameras in {len(h)} of {len(floors)} blocks "
+            f"scale.camera_height_m: a floor was found below the cameras in {n} of {len(floors)} blocks "
             f"(at least {cfg.min_blocks} needed); the lower part of the views must see a level floor. Drop "
             "--camera-height-m (scale stays the predictor's) or lower scale.min_blocks / scale.min_inlier_fraction")
-    height = float(np.median(h))
+    return h
+
+
+def floor_priors(floors: list[BlockFloor], cfg: ScaleConfig) -> ScalePriors:
+    """Per-block log-scale priors of the pose graph: block k should have world scale ``camera_height_m /
+    h_k`` (its own floor, block units), sigma ``block_sigma_log``; NaN where a block found no floor."""
+    h = _heights(floors, cfg)
+    return ScalePriors(tuple(float(v) for v in np.log(float(cfg.camera_height_m) / h)), float(cfg.block_sigma_log),
+                       f"camera height {cfg.camera_height_m} m over each block's floor")
+
+
+def floor_scale(floors: list[BlockFloor], cfg: ScaleConfig, scales: list[float] | None = None) -> FloorScale:
+    """The walk's one scale factor from the blocks' floors: ``camera_height_m`` / the median over the blocks
+    that found one of their world height (``h_k`` times the block's world scale ``scales[k]``, 1 if None)."""
+    h = _heights(floors, cfg, scales)
+    height = float(np.median(h[np.isfinite(h)]))
     return FloorScale(float(cfg.camera_height_m) / height, float(cfg.camera_height_m), height, tuple(floors))
 
 

@@ -18,7 +18,7 @@ from rigor.pipeline.schedule import DEVICE_SLOTS, Launch, Scheduler, thread_laun
 from rigor.pipeline.units_back import align_edge, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, chunks_of_views, n_chunks, predict_block, render_chunk
-from rigor.pipeline.units_scale import scale
+from rigor.pipeline.units_scale import floors, scale
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
 from rigor.pipeline.units_plan import localize
 
@@ -49,8 +49,9 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None, plan=None) -> dict
 
 
 def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
-    """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], graph, [scale], fuse,
-    [localize, graph with plan factors, fuse], then export from the typed results and evaluate (report.html rewritten with the metrics)."""
+    """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], [floors], graph,
+    [scale], fuse, [localize, graph with plan factors, fuse], then export from the typed results and evaluate
+    (report.html rewritten with the metrics)."""
     blocks, run = blocks_of(ctx), sched.submit
 
     def chunks(view_ids) -> dict:  # the render units a prediction reads, by chunk index
@@ -81,9 +82,13 @@ def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
         verifies = [run("verify", partial(verify, ctx), j, r, {i: preds[i] for i in (j.block_a.index, j.block_b.index)},
                         after=p) for j, r, p in zip(jobs, joints, later)]
         sched.barrier()
-    graph_node = run("graph", partial(graph, ctx), aligns, verifies)
-    if ctx.cfg.scale.camera_height_m is not None:  # metric scale from the floor, before fusion
-        graph_node = run("scale", partial(scale, ctx), blocks, preds, repairs, graph_node)
+    floor_node = priors = None
+    if ctx.cfg.scale.camera_height_m is not None:  # metric scale from the floor: per-block graph priors
+        floor_node = run("floors", partial(floors, ctx), blocks, preds, repairs)
+        priors = floor_node if ctx.cfg.scale.block_sigma_log > 0 else None
+    graph_node = run("graph", partial(graph, ctx), aligns, verifies, None, priors)
+    if floor_node is not None and priors is None:  # or one factor after the graph
+        graph_node = run("scale", partial(scale, ctx), floor_node, graph_node)
     fuse_node = run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node)
     loc_node = None
     if plan is not None:  # docs/localization.md: fit the first graph's walk, then (optionally) plan factors
@@ -92,7 +97,7 @@ def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
             if r:  # block fits again from the last graph, in the first round's map frame
                 loc_node = run("localize", partial(localize, ctx, plan), blocks, preds, repairs, graph_node,
                                fuse_node, first)
-            graph_node = run("graph", partial(graph, ctx), aligns, verifies, loc_node)
+            graph_node = run("graph", partial(graph, ctx), aligns, verifies, loc_node, priors)
         if ctx.cfg.graph.floorplan_factors:
             fuse_node = run("fuse", partial(fuse, ctx), blocks, preds, repairs, graph_node)
     fuse_ref = sched.result(fuse_node)

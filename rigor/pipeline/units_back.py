@@ -85,17 +85,18 @@ def read_repair(ctx: RunContext, blocks: list[Block], refs: list[ArtifactRef]) -
 
 
 def graph(ctx: RunContext, align_refs: list[ArtifactRef], verify_refs: list[ArtifactRef],
-          plan_ref: ArtifactRef | None = None) -> ArtifactRef:
+          plan_ref: ArtifactRef | None = None, floors_ref: ArtifactRef | None = None) -> ArtifactRef:
     """Graph unit: the Sim(3) pose graph over the sequential edges (weighted by their alignment evidence) and
     the accepted loops (by their attachment residuals); docs/method.md, "Pose graph". With ``plan_ref`` (the
-    localize unit, ``graph.floorplan_factors``) its plan factors enter too (docs/localization.md).
+    localize unit, ``graph.floorplan_factors``) its plan factors enter too (docs/localization.md); with
+    ``floors_ref`` (``scale.camera_height_m``) each block's floor gives its log-scale a prior (units_scale.py).
 
     Returns:
         Ref whose attrs are :class:`PoseGraph` (read with :func:`read_graph`): ``G`` (K Sim3, block k ->
         world = block 0's frame) and the sequential chain ``G_pre_loop``.
     """
     key = unit_key("graph", graph_stage, ctx.cfg, None, [r.key for r in align_refs] + [r.key for r in verify_refs]
-                   + ([plan_ref.key] if plan_ref is not None else []))
+                   + [r.key for r in (plan_ref, floors_ref) if r is not None])
     cfg = stage_config(ctx.cfg, graph_stage)
 
     def compute():
@@ -114,7 +115,9 @@ def graph(ctx: RunContext, align_refs: list[ArtifactRef], verify_refs: list[Arti
             from rigor.pipeline.units_plan import read_localization
 
             plan = read_localization(ctx, plan_ref)[0].factors
-        res = optimize_pose_graph(seq, loops, cfg, evidence, plan)
+        from rigor.pipeline.units_scale import read_floor_priors
+
+        res = optimize_pose_graph(seq, loops, cfg, evidence, plan, read_floor_priors(ctx, floors_ref))
         record = PoseGraph(tuple(res.G), tuple(chain(seq)), res)
         kept = sum(1 for d in res.loops if d.kept)
         return {}, to_json(record), {"blocks": len(res.G), "loops": len(loops), "loops_kept": kept}

@@ -81,7 +81,8 @@ def localize(ctx: RunContext, spec: PlanSpec, blocks: list[Block], pred_refs: li
     With ``frame_ref`` (an earlier localize unit: a later round of plan factors) its global fit is kept and
     only the block fits are redone from ``graph_ref``'s G."""
     g = ctx.cfg.graph
-    scale_free = g.scale_prior_sigma_log > 0 and not g.fix_scale
+    floor_priors = ctx.cfg.scale.camera_height_m is not None and ctx.cfg.scale.block_sigma_log > 0
+    scale_free = (g.scale_prior_sigma_log > 0 or floor_priors) and not g.fix_scale  # scale priors hold the scale
     # the block points follow the fusion config, which fuse_ref's key covers; the graph flags are key parts
     key = unit_key("localize", plan_stage, ctx.cfg, None,
                    [r.key for r in pred_refs] + [r.key for r in repair_refs] + [graph_digest(ctx, graph_ref), fuse_ref.key]

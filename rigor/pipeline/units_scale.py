@@ -1,9 +1,13 @@
-"""The scale unit (``scale`` stage, rigor/method/scale.py): between graph and fuse, when
-``scale.camera_height_m`` is set, the block transforms scaled so the cameras stand that high above the floor.
+"""The floor units of ``scale.camera_height_m`` (``scale`` stage, rigor/method/scale.py).
 
-Its key covers the predictions, the repaired poses and the graph's G by content, and its output is a
-:class:`PoseGraph` like the graph unit's, so fuse and the export read it in the graph's place (and fuse's
-key, built from the G it reads, follows the scale). Unset, the unit does not run and every key stays.
+- ``floors`` (before the graph): each block's floor in its own frame, from its prediction and repaired
+  poses. With ``scale.block_sigma_log`` > 0 the graph unit reads them as per-block log-scale priors
+  (:func:`read_floor_priors`), in every graph solve (the plan-factor rounds too).
+- ``scale`` (between graph and fuse, only with ``block_sigma_log`` = 0): one factor for the whole walk, the
+  block transforms scaled about the world origin; its output is a :class:`PoseGraph` like the graph unit's,
+  so fuse and the export read it in the graph's place (and fuse's key, built from the G it reads, follows).
+
+Unset, neither unit runs and every key stays.
 """
 from __future__ import annotations
 
@@ -12,11 +16,13 @@ import dataclasses
 import numpy as np
 
 import rigor.method.scale as scale_stage
-from rigor.core.records import to_json
+from rigor.core.records import JsonRecord, from_json, to_json
 from rigor.geometry.camera import backproject_depth
+from rigor.geometry.sim3 import Sim3
 from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
-from rigor.method.scale import block_floor, floor_scale, scaled
+from rigor.method.graph_priors import ScalePriors
+from rigor.method.scale import BlockFloor, block_floor, floor_priors, floor_scale, scaled
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.payloads import PoseGraph
 from rigor.pipeline.stage_keys import stage_config, unit_key
@@ -24,9 +30,16 @@ from rigor.pipeline.units_back import graph_digest, read_graph, read_repair
 from rigor.pipeline.units_front import load_prediction
 
 
-def block_samples(pred, T_block_cam: np.ndarray, owned: range, G, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """World points (M, 3) of a block's owned views on a ``stride`` pixel grid (positive depth and
-    confidence) and the world centres (M, 3) of the views that saw them."""
+@dataclasses.dataclass(frozen=True)
+class BlockFloors(JsonRecord):
+    """The ``floors`` unit's record: one :class:`BlockFloor` per block (heights in block units)."""
+
+    floors: tuple[BlockFloor, ...]
+
+
+def block_samples(pred, T_block_cam: np.ndarray, owned: range, G: Sim3, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points (M, 3) of a block's owned views on a ``stride`` pixel grid (positive depth and confidence) and
+    the centres (M, 3) of the views that saw them, moved by ``G`` (identity: the block's own frame)."""
     pts, cen = [], []
     for v in owned:
         X = backproject_depth(pred.depth[v].astype(np.float64), pred.K[v], T_block_cam[v])[::stride, ::stride]
@@ -37,36 +50,65 @@ def block_samples(pred, T_block_cam: np.ndarray, owned: range, G, stride: int) -
     return np.concatenate(pts), np.concatenate(cen)
 
 
-def scale(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef], repair_refs: list[ArtifactRef],
-          graph_ref: ArtifactRef) -> ArtifactRef:
-    """Scale unit; returns ``graph_ref`` itself when ``scale.camera_height_m`` is unset.
+def floors(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef],
+           repair_refs: list[ArtifactRef]) -> ArtifactRef:
+    """Floors unit: every block's floor in its own frame.
+
+    Returns:
+        Ref whose attrs are :class:`BlockFloors` (read with :func:`read_floors`); the summary counts the blocks
+        that found one and their median height (block units).
+    """
+    cfg = stage_config(ctx.cfg, scale_stage)
+    key = unit_key("floors", scale_stage, ctx.cfg, None, [r.key for r in pred_refs] + [r.key for r in repair_refs])
+
+    def compute():
+        rep = read_repair(ctx, blocks, repair_refs)
+        out = []
+        for b, ref in zip(blocks, pred_refs):
+            p = load_prediction(ctx, ref)
+            owned = range(b.own_start - b.start, b.own_stop - b.start)
+            T = rep.T_block_cam[b.index]
+            X, c = block_samples(p, T, owned, Sim3.identity(), cfg.stride_px)
+            out.append(block_floor(b.index, X, c, T[list(owned), :3, 3], cfg))
+        h = [f.height for f in out if np.isfinite(f.height)]
+        summary = {"blocks_with_floor": len(h), "median_height": float(np.median(h)) if h else None}
+        return {}, to_json(BlockFloors(tuple(out))), summary
+
+    return ctx.unit("floors", "scale", "floors", key, compute)
+
+
+def read_floors(ctx: RunContext, ref: ArtifactRef) -> list[BlockFloor]:
+    """The floors unit's per-block floors (block units)."""
+    return list(from_json(BlockFloors, ctx.store.read(ref)[1]).floors)
+
+
+def read_floor_priors(ctx: RunContext, ref: ArtifactRef | None) -> ScalePriors | None:
+    """The graph's per-block scale priors from the floors unit (None without it, or with
+    ``scale.block_sigma_log`` = 0); a :class:`rigor.method.scale.FloorNotFoundError` when too few floors."""
+    cfg = stage_config(ctx.cfg, scale_stage)
+    if ref is None or cfg.block_sigma_log <= 0:
+        return None
+    return floor_priors(read_floors(ctx, ref), cfg)
+
+
+def scale(ctx: RunContext, floors_ref: ArtifactRef, graph_ref: ArtifactRef) -> ArtifactRef:
+    """Scale unit (``block_sigma_log`` = 0): the graph's block transforms scaled by one factor.
 
     Returns:
         Ref whose attrs are a :class:`PoseGraph` (``G`` and ``G_pre_loop`` scaled about the world origin;
         read with :func:`rigor.pipeline.units_back.read_graph`); the unit summary holds the scale.
     """
     cfg = stage_config(ctx.cfg, scale_stage)
-    if cfg.camera_height_m is None:
-        return graph_ref
-    key = unit_key("scale", scale_stage, ctx.cfg, None,
-                   [r.key for r in pred_refs] + [r.key for r in repair_refs] + [graph_digest(ctx, graph_ref)])
+    key = unit_key("scale", scale_stage, ctx.cfg, None, [floors_ref.key, graph_digest(ctx, graph_ref)])
 
     def compute():
         pg = read_graph(ctx, graph_ref)
-        rep = read_repair(ctx, blocks, repair_refs)
-        floors = []
-        for b, ref in zip(blocks, pred_refs):
-            p = load_prediction(ctx, ref)
-            owned = range(b.own_start - b.start, b.own_stop - b.start)
-            T = rep.T_block_cam[b.index]
-            X, c = block_samples(p, T, owned, pg.G[b.index], cfg.stride_px)
-            own_c = pg.G[b.index].apply(T[list(owned), :3, 3])
-            floors.append(block_floor(b.index, X, c, own_c, cfg))
-        fs = floor_scale(floors, cfg)
+        fl = read_floors(ctx, floors_ref)
+        fs = floor_scale(fl, cfg, [g.s for g in pg.G])
         G = scaled(list(pg.G), fs.scale)
         record = PoseGraph(tuple(G), tuple(scaled(list(pg.G_pre_loop), fs.scale)),
                            dataclasses.replace(pg.result, G=G))
-        n_floor = sum(1 for f in floors if np.isfinite(f.height))
+        n_floor = sum(1 for f in fl if np.isfinite(f.height))
         summary = {"scale": fs.scale, "height_world": fs.height_world, "blocks_with_floor": n_floor}
         return {}, to_json(record), summary
 

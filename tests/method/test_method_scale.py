@@ -49,3 +49,18 @@ def test_scaled_moves_every_block_about_the_world_origin():
     x = np.array([[0.3, -1.0, 2.0]])
     for g, gs in zip(G, scaled(G, 2.5)):
         np.testing.assert_allclose(gs.apply(x), 2.5 * g.apply(x), atol=1e-12)
+
+
+def test_floor_priors_and_the_one_factor_from_block_heights():
+    from rigor.method.scale import BlockFloor, floor_priors
+
+    floors = [BlockFloor(0, 0.8, 500, 400, 1.0), BlockFloor(1, float("nan"), 10, 0, float("nan")),
+              BlockFloor(2, 3.2, 500, 400, 1.0)]
+    cfg = ScaleConfig(camera_height_m=1.6, block_sigma_log=0.04)
+    p = floor_priors(floors, cfg)
+    assert p.sigma_log == 0.04 and np.isnan(p.log_scale[1])
+    np.testing.assert_allclose([p.log_scale[0], p.log_scale[2]], np.log([2.0, 0.5]), atol=1e-12)
+    fs = floor_scale(floors, cfg, scales=[2.0, 1.0, 0.5])        # world heights 1.6 and 1.6: nothing to do
+    assert fs.scale == pytest.approx(1.0) and fs.height_world == pytest.approx(1.6)
+    with pytest.raises(FloorNotFoundError, match="in 2 of 3 blocks"):
+        floor_priors(floors, cfg.model_copy(update={"min_blocks": 3}))

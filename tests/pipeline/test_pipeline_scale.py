@@ -1,8 +1,10 @@
-"""--camera-height-m: a non-metric predictor's walk gets its metric scale from the floor before fusion (the
-scale unit between graph and fuse); unset, no scale unit runs."""
+"""--camera-height-m: a non-metric predictor's walk gets its metric scale from the floor: each block's floor
+gives its log-scale a prior in the pose graph (default), or one factor after the graph
+(``scale.block_sigma_log=0``); unset, neither the floors nor the scale unit runs."""
 import json
 
 import numpy as np
+import pytest
 from pipeline_fixtures import TINY
 
 from rigor.cli import main
@@ -16,14 +18,34 @@ def _run(capture, out, *extra):
     return metrics, units
 
 
-def test_camera_height_scales_a_nonmetric_walk_like_a_metric_one(small_capture, tmp_path):
-    metric, units = _run(small_capture, tmp_path / "metric")
-    assert "scale" not in units
-    scaled, units_h = _run(small_capture, tmp_path / "height", "--set", "predictor.simulated.metric=false",
-                           "--camera-height-m", "1.6")                    # the loop world's camera height
-    assert units_h["scale"]["status"] == "executed" and units_h["fuse"]["key"] != units["fuse"]["key"]
+@pytest.fixture(scope="module")
+def metric_run(small_capture, tmp_path_factory):
+    return _run(small_capture, tmp_path_factory.mktemp("metric") / "run")
+
+
+NONMETRIC = ("--set", "predictor.simulated.metric=false", "--camera-height-m", "1.6")  # the loop world's height
+
+
+def test_floor_priors_scale_a_nonmetric_walk_like_a_metric_one(small_capture, tmp_path, metric_run):
+    metric, units = metric_run
+    assert "floors" not in units and "scale" not in units
+    scaled, units_h = _run(small_capture, tmp_path / "height", *NONMETRIC)
+    assert units_h["floors"]["status"] == "executed" and "scale" not in units_h
+    assert units_h["graph"]["key"] != units["graph"]["key"]             # the floors are graph inputs
     store = ArtifactStore(str(tmp_path / "height" / "artifacts"))
+    floors = store.get("floors", units_h["floors"]["key"]).summary
+    assert floors["blocks_with_floor"] >= 2
+    assert abs(np.log(1.6 / floors["median_height"])) > 0.2             # the blocks' own scale was arbitrary
+    assert abs(scaled["scale"] - 1.0) < 0.05                             # GT = scale x estimate (Sim(3) fit)
+    assert scaled["ate_rmse_m"] <= 1.05 * metric["ate_rmse_m"]
+
+
+def test_one_factor_after_the_graph_with_block_sigma_zero(small_capture, tmp_path, metric_run):
+    metric, _ = metric_run
+    scaled, units_h = _run(small_capture, tmp_path / "height0", *NONMETRIC, "--set", "scale.block_sigma_log=0")
+    assert units_h["floors"]["status"] == "executed" and units_h["scale"]["status"] == "executed"
+    store = ArtifactStore(str(tmp_path / "height0" / "artifacts"))
     factor = store.get("graph", units_h["scale"]["key"]).summary["scale"]
     assert abs(np.log(factor)) > 0.2                                     # block 0's scale was arbitrary
-    assert abs(scaled["scale"] - 1.0) < 0.05                             # GT = scale x estimate (Sim(3) fit)
+    assert abs(scaled["scale"] - 1.0) < 0.05
     assert scaled["ate_rmse_m"] <= 1.05 * metric["ate_rmse_m"]
