@@ -94,7 +94,8 @@ class PostgresCluster:
             os.chown(pwfile, pwd.getpwnam(self.owner).pw_uid, -1)
         self._run("initdb", "-D", str(self.data), "-U", self.user, f"--pwfile={pwfile}", "-E", "UTF8",
                   "--auth-local=trust", "--auth-host=scram-sha-256", "--no-sync")
-        # fsync off: the cluster is thrown away, and its shutdown checkpoint took 4-14 s here with it on
+        # fsync off: the cluster is thrown away, and `pg_ctl stop` after a Prefect server's start took
+        # 4.4 s here with it on (the shutdown checkpoint), 0.3 s with it off
         options = f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1 -c fsync=off"
         self._run("pg_ctl", "-D", str(self.data), "-l", str(self.logfile), "-w", "-t", str(START_TIMEOUT_S),
                   "-o", options, "start", timeout=START_TIMEOUT_S + 30)
