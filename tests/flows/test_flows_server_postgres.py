@@ -131,3 +131,17 @@ def test_a_missing_server_fails_with_what_to_do(monkeypatch):
     monkeypatch.setenv("PATH", "/nonexistent")
     with pytest.raises(AssertionError, match="run scripts/setup-env.sh"):
         pgc.bindir()
+
+
+def test_a_failed_pg_ctl_stop_still_ends_the_postmaster(monkeypatch):
+    with postgres_cluster("prefect", "prefect", "prefect") as c:
+        pid = int((c.data / "postmaster.pid").read_text().split()[0])
+        run = c._run
+
+        def pg_ctl_stop_fails(tool: str, *args: str, **kwargs) -> str:
+            if tool == "pg_ctl" and "stop" in args:
+                raise RuntimeError("pg_ctl stop failed (the test says so)")
+            return run(tool, *args, **kwargs)
+
+        monkeypatch.setattr(c, "_run", pg_ctl_stop_fails)
+    assert not _is_running(pid) and not c.root.exists()
