@@ -80,3 +80,15 @@ def test_initial_alignment_levels_and_matches_the_given_pose():
     T = initial_map_from_world(T_world_body, T_map_body, tilt @ np.array([0.0, 0.0, 1.0]))
     np.testing.assert_allclose((T @ T_world_body)[:3, 3], T_map_body[:3, 3], atol=1e-9)
     np.testing.assert_allclose((T @ T_world_body)[:3, :3], T_map_body[:3, :3], atol=1e-9)
+
+
+def test_the_registration_window_keeps_the_points_nearest_the_cameras_near_the_given_time():
+    from rigor.method.plan.fit import registration_window
+
+    times = np.arange(10) * 10.0                                   # cameras 1 m apart along x, 10 s apart
+    centres = np.c_[np.arange(10.0), np.zeros(10), np.zeros(10)]
+    cloud = np.c_[np.linspace(-0.4, 9.4, 99), np.ones(99), np.zeros(99)]
+    near = registration_window(cloud, times, centres, 20.0, 15.0)  # cameras at 10, 20, 30 s: x 1..3
+    assert near[:, 0].min() >= 0.45 and near[:, 0].max() <= 3.55 and 29 <= len(near) <= 31
+    assert registration_window(cloud, times, centres, 20.0, None) is cloud
+    assert registration_window(cloud, times, centres, 20.0, 1000.0) is cloud

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from rigor.config.localize import LocalizeConfig
 from rigor.core.records import JsonRecord
@@ -17,7 +18,7 @@ from rigor.method.plan.register import Placement, PlanFitError, coarse_candidate
     register_slice
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes.
-VERSION = "1"
+VERSION = "2"
 CONFIG_SECTIONS = ("localize",)
 
 
@@ -49,11 +50,23 @@ def _transform(T: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ T[:3, :3].T + T[:3, 3]
 
 
+def registration_window(cloud: np.ndarray, times_s: np.ndarray, centres: np.ndarray, t0_s: float,
+                        window_s: float | None) -> np.ndarray:
+    """The points of ``cloud`` (M, 3) whose nearest camera centre (``centres`` (N, 3) at ``times_s``) lies
+    within ``window_s`` of ``t0_s`` (a long walk's drift elsewhere would blur its walls); all with None."""
+    near = np.abs(np.asarray(times_s, dtype=np.float64) - t0_s) <= (np.inf if window_s is None else window_s)
+    if near.all() or not near.any():
+        return cloud
+    _, nearest = cKDTree(centres).query(cloud, workers=1)
+    return cloud[near[nearest]]
+
+
 def global_fit(walls: np.ndarray, resolution_m: float, times_s: np.ndarray, T_world_body: np.ndarray,
                cloud_world: np.ndarray, init_time_s: float, T_map_body0: np.ndarray,
                cfg: LocalizeConfig) -> GlobalFit:
     """Level the walk, align it to the given pose at ``init_time_s`` (the estimate's pose there
-    interpolated) and register its wall slice to the plan (``register_slice``; raises PlanFitError)."""
+    interpolated) and register the wall slice of its part near that time (``registration_window``) to the
+    plan (``register_slice``; raises PlanFitError)."""
     T0, ok = interpolate_poses(times_s, T_world_body, np.array([init_time_s]),
                                max_extrapolation_s=cfg.frames_max_extrapolation_s)
     if not ok[0]:
@@ -61,7 +74,9 @@ def global_fit(walls: np.ndarray, resolution_m: float, times_s: np.ndarray, T_wo
                            f"[{times_s[0]:.3f}, {times_s[-1]:.3f}] s; give a pose inside it")
     T_init = initial_map_from_world(T0[0], T_map_body0, world_up(T_world_body[:, :3, :3]))
     cam_z = float(np.median(_transform(T_init, T_world_body[:, :3, 3])[:, 2]))
-    xy = wall_slice(_transform(T_init, np.asarray(cloud_world, dtype=np.float64)), cam_z, cfg)
+    near = registration_window(np.asarray(cloud_world, dtype=np.float64), times_s, T_world_body[:, :3, 3],
+                               init_time_s, cfg.register_window_s)
+    xy = wall_slice(_transform(T_init, near), cam_z, cfg)
     if len(xy) < 50:
         raise PlanFitError(f"only {len(xy)} cloud points lie in the wall band around the camera height; "
                            "check localize.band_*_camera_m and the reconstruction")
