@@ -28,11 +28,13 @@ class StitchConfig(Section):
     fov_deg: float = Field(195.0, gt=90, lt=360, description="field of view of each fisheye; rays beyond half "
                            "of it from the optical axis are not taken from that camera")
     sphere_radius_m: float = Field(10.0, gt=0, description="virtual sphere that moves cam0 rays to cam1")
-    levelling_remap: Literal["folded", "two_pass"] = Field(
-        "folded", description="folded = one remap per camera straight into the levelled equirect, its maps "
-        "computed per frame on a coarse grid (coarse_step_deg) and upsampled; two_pass = stitch in the rig frame "
-        "with maps built once, then rotate the equirect (exact maps, one more bilinear interpolation)")
-    coarse_step_deg: float = Field(1.0, gt=0, description="folded path: spacing (deg of longitude) of the "
+    levelling_remap: Literal["regions", "folded", "two_pass"] = Field(
+        "regions", description="regions = folded, but each camera remapped only where the coarse grid says it "
+        "is needed and blended only in the overlap and at field/mask edges (same pixels, faster); folded = one "
+        "remap per camera straight into the levelled equirect over the whole equirect, its maps computed per "
+        "frame on a coarse grid (coarse_step_deg) and upsampled; two_pass = stitch in the rig frame with maps "
+        "built once, then rotate the equirect (exact maps, one more bilinear interpolation)")
+    coarse_step_deg: float = Field(1.0, gt=0, description="regions and folded paths: spacing (deg of longitude) of the "
                                    "coarse grid its per-frame maps are computed on, floor(W deg / 360) pixels "
                                    "(8 at 2944 px wide; below 1 px: every pixel, exact maps)")
 

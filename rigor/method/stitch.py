@@ -28,7 +28,7 @@ from rigor.core.rig import RigCalibration
 from rigor.geometry.equirect import equirect_dirs
 from rigor.geometry.fisheye import FisheyeModel, project
 
-VERSION = "1"
+VERSION = "2"  # 2: the regions path is the default; the folded blend no longer darkens by 0.5 %
 CONFIG_SECTIONS = ("stitch",)
 R_S_CAM0 = np.diag([-1.0, -1.0, 1.0])  # cam0 sensor -> stitch frame: the 180° mount rotation
 MIN_WIDTH_PX = 1024

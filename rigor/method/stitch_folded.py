@@ -1,4 +1,5 @@
-"""Stitch stage, folded path (``stitch.levelling_remap`` "folded", the default): one remap per camera straight
+"""Stitch stage, folded path (``stitch.levelling_remap`` "folded"; the default "regions" path,
+``rigor.method.stitch_regions``, runs it only where each camera is needed): one remap per camera straight
 from the fisheye into the *levelled* equirect (frame P), instead of stitching in the rig frame S and rotating
 the equirect (``rigor.method.stitch`` + ``rigor.method.level.rotate_equirect``, kept as "two_pass").
 
@@ -74,7 +75,9 @@ def _weight_image(lens: FisheyeModel, mask: np.ndarray | None, fov_deg: float) -
     ring = ok & (theta >= np.radians(fov_deg / 2 - REF_INSIDE_DEG))
     rho_ref = float(rho[ring].min()) if ring.any() else 1.0
     q = np.where(ok, np.round(255 * np.minimum(1.0, rho_ref / rho)), 0).astype(np.uint8)
-    return q, 1.0 / (255.0 * rho_ref)
+    # the blend is scale-free, but cv2.blendLinear divides by w0 + w1 + 1e-5: weights of order 1 (not 1 / rho,
+    # ~0.002, which darkened every pixel by ~0.5 %)
+    return q, 1.0 / 255.0
 
 
 def coarse_step_px(width_px: int, cfg: StitchConfig) -> int:
@@ -110,16 +113,20 @@ def coarse_maps(fs: FoldedStitch, R_S_P: np.ndarray) -> list[tuple[np.ndarray, n
     """Per camera the coarse map (hc+2, wc+2, 2) float32 (fisheye u, v; -10 where untrusted) and its trust
     times the weight scale (hc+2, wc+2) float32 in {0, c}, for the levelling rotation ``R_S_P`` (3, 3)
     (P -> S)."""
-    d_cam0 = fs.d_P @ (R_S_CAM0 @ np.asarray(R_S_P, dtype=np.float64)).T  # R_cam0_S = R_S_cam0
+    flat = fs.d_P.reshape(-1, 3)  # one 2-D product (a stacked one is looped in numpy)
+    d_cam0 = flat @ (R_S_CAM0 @ np.asarray(R_S_P, dtype=np.float64)).T  # R_cam0_S = R_S_cam0
     T = fs.T_cam1_cam0
-    X1 = (fs.radius_m * d_cam0) @ T[:3, :3].T + T[:3, 3]
+    X1 = ((fs.radius_m * d_cam0) @ T[:3, :3].T + T[:3, 3]).reshape(fs.d_P.shape)
+    d_cam0 = d_cam0.reshape(fs.d_P.shape)
     out = []
     kernel = np.ones((3, 3), np.uint8)
     for lens, X, c in zip(fs.lenses, (d_cam0, X1), fs.c):
         u, v, theta = project(lens, X)
         good = np.isfinite(u) & np.isfinite(v) & (theta <= np.radians(fs.fov_deg / 2 + TRUST_MARGIN_DEG))
         trust = cv2.erode(good.astype(np.uint8), kernel, borderType=cv2.BORDER_REPLICATE).astype(np.float32)
-        uv = np.where(good[..., None], np.stack([u, v], axis=-1), -10.0).astype(np.float32)
+        uv = np.empty(good.shape + (2,), np.float32)
+        uv[..., 0], uv[..., 1] = u, v
+        uv[~good] = -10.0
         out.append((uv, trust * np.float32(c)))
     return out
 

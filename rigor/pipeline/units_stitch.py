@@ -2,7 +2,8 @@
 
 ``stitch_bag`` indexes the bag (one streaming pass, :mod:`rigor.io.bag`), selects the frames of
 ``bag.rate_hz``, levels them from the IMU (``rigor.method.level``; cheap, recomputed every time), builds the
-remap tables once (``rigor.method.stitch``) and stitches chunks of ``bag.frames_per_chunk`` frames as store
+remap tables once (``rigor.method.stitch_regions`` by default; ``stitch_folded``, ``stitch``: the
+``stitch.levelling_remap`` setting) and stitches chunks of ``bag.frames_per_chunk`` frames as store
 units: a chunk's key covers the sha256 of every image message it reads, the calibration, the device masks,
 the ``stitch`` and ``level`` sections and the chunk's levelling rotations, so a re-run or a downstream change
 never re-stitches and a killed stitch resumes at the first missing chunk. Then the capture folder is written
@@ -36,6 +37,7 @@ from rigor.io.store import ArtifactStore
 from rigor.method.level import gravity_at, level_rotations, nearest_sample, rotate_equirect
 from rigor.method.stitch import R_S_CAM0, build_maps, stitch
 from rigor.method.stitch_folded import build_folded, stitch_levelled
+from rigor.method.stitch_regions import build_regions, stitch_regions
 from rigor.pipeline.stage_keys import StageDecl, unit_key
 from rigor.pipeline.stitch_gt import write_stitched_gt
 
@@ -141,7 +143,9 @@ def stitch_chunk(job: BagJob, cfg: RigorConfig, store: ArtifactStore, maps_fn, f
                 raise CaptureError(f"{bag_file(job.bag_dir)}: frame at {job.stamps_s[f]:.6f} s has images "
                                    f"{sizes}, the calibration {job.calib_path} other sizes")
             R_S_P = R_S_CAM0 @ job.R_P_cam0[f].T  # identity when level.method is none
-            if cfg.stitch.levelling_remap == "folded":
+            if cfg.stitch.levelling_remap == "regions":
+                stitch_regions(maps, i0, i1, R_S_P, out=eq[k])
+            elif cfg.stitch.levelling_remap == "folded":
                 stitch_levelled(maps, i0, i1, R_S_P, out=eq[k])
             else:
                 s = stitch(maps, i0, i1)
@@ -161,8 +165,8 @@ def stitch_bag(bag_dir: str | Path, calib: RigCalibration, calib_path: str | Pat
 
     def maps_fn():
         if "maps" not in cache:
-            build = build_folded if cfg.stitch.levelling_remap == "folded" else build_maps
-            cache["maps"] = build(job.calib, cfg.stitch, job.masks)
+            build = {"regions": build_regions, "folded": build_folded, "two_pass": build_maps}
+            cache["maps"] = build[cfg.stitch.levelling_remap](job.calib, cfg.stitch, job.masks)
         return cache["maps"]
 
     n = len(job.sel.cam0)

@@ -44,7 +44,7 @@ def test_capture_of_a_bag(bag, tmp_path):
 
 def test_rerun_reuses_and_a_killed_stitch_resumes(bag, tmp_path, monkeypatch):
     calls = {"n": 0, "fail_at": 3}
-    real = units.stitch_levelled  # the default path (stitch.levelling_remap: folded)
+    real = units.stitch_regions  # the default path (stitch.levelling_remap: regions)
 
     def counting(*a, **kw):
         calls["n"] += 1
@@ -52,7 +52,7 @@ def test_rerun_reuses_and_a_killed_stitch_resumes(bag, tmp_path, monkeypatch):
             raise KeyboardInterrupt("killed")
         return real(*a, **kw)
 
-    monkeypatch.setattr(units, "stitch_levelled", counting)
+    monkeypatch.setattr(units, "stitch_regions", counting)
     with pytest.raises(KeyboardInterrupt):
         _stitch(bag, tmp_path)
     assert not (tmp_path / "cap").exists()  # nothing half-written
@@ -78,6 +78,18 @@ def test_the_two_pass_path_is_one_setting_away(bag, tmp_path):
     assert list(pa.timestamps()) == list(pb.timestamps()) and a.n_panoramas == b.n_panoramas
     ia, ib = (cv2.imread(str(c.path_of(c.panoramas[2]))).astype(np.float32) for c in (pa, pb))
     assert 0.0 < np.abs(ia - ib).mean() < 10.0  # 0-255: one bilinear interpolation less, 5.6° pixels
+
+
+def test_the_folded_path_is_one_setting_away_and_gives_the_same_pixels(bag, tmp_path):
+    import cv2
+
+    folded = load_config("paper", None, {"stitch.width_px": 64, "bag.frames_per_chunk": 2,
+                                         "stitch.levelling_remap": "folded"})
+    _stitch(bag, tmp_path), _stitch(bag, tmp_path, out="cap2", cfg=folded)
+    pa, pb = (load_capture_json(tmp_path / d) for d in ("cap", "cap2"))
+    for k in (0, 3):
+        ia, ib = (cv2.imread(str(c.path_of(c.panoramas[k]))).astype(np.float32) for c in (pa, pb))
+        assert np.abs(ia - ib).max() <= 1.0  # 0-255: the regions path is the folded one where it is needed
 
 
 def test_calibration_of_another_size_is_refused(bag, tmp_path):
