@@ -1,14 +1,16 @@
 """Benchmark: stitching one panorama from a bag frame on one core (issue 10, Show).
 
-Per panorama, both paths of ``stitch.levelling_remap``: two_pass = JPEG decode of both fisheye images, the
-stitch (two ``cv2.remap`` with the fixed-point maps built once per calibration + the inverse-distance blend)
-and the levelling (one equirect-to-equirect remap whose map is computed per frame); folded = decode and one
-remap per camera straight into the levelled equirect, its maps computed per frame on the coarse grid
-(``rigor.method.stitch_folded``); each copied into an output array as the stage does. Against the plain
-``cv2.remap`` of the two-pass maps, in the same run; and the pixel difference of the folded path against
-the same with a coarse step below one pixel (exact per-pixel maps) and against the two-pass path. The
-fisheye images are ray-cast once from the loop world through the
-calibration (``rigor.synthetic.bag_writer.render_fisheye``) and JPEG-encoded at quality 90.
+Per panorama, the three paths of ``stitch.levelling_remap``: two_pass = JPEG decode of both fisheye images,
+the stitch (two ``cv2.remap`` with the fixed-point maps built once per calibration + the inverse-distance
+blend) and the levelling (one equirect-to-equirect remap whose map is computed per frame); folded = decode and
+one remap per camera straight into the levelled equirect, its maps computed per frame on the coarse grid
+(``rigor.method.stitch_folded``); regions (the default) = the folded path computed only where each camera is
+needed (``rigor.method.stitch_regions``); each written into an output array as the stage does. Against the
+plain ``cv2.remap`` of the two-pass maps, in the same run (variants interleaved per round: the same load for
+each); wall time and the process's CPU time (less sensitive to a loaded machine). The pixel difference of
+each coarse path against the same with a coarse step below one pixel (exact per-pixel maps), of regions
+against folded, and of both against the two-pass path. The fisheye images are ray-cast once from the loop
+world through the calibration (``rigor.synthetic.bag_writer.render_fisheye``) and JPEG-encoded at quality 90.
 ``cv2.setNumThreads(1)`` and numpy on one thread: one core.
 
 Usage: ``OPENBLAS_NUM_THREADS=1 python bench/stitch.py --calib CAMCHAIN [--scale 1] [--width W] [--runs 20]``
@@ -34,6 +36,7 @@ from rigor.io.images import encode_jpeg  # noqa: E402
 from rigor.method.level import levelling_rotation, rotate_equirect  # noqa: E402
 from rigor.method.stitch import R_S_CAM0, build_maps, equirect_size, remap_pair, stitch  # noqa: E402
 from rigor.method.stitch_folded import build_folded, coarse_maps, stitch_levelled  # noqa: E402
+from rigor.method.stitch_regions import build_regions, classify_cells, stitch_regions  # noqa: E402
 
 
 def fisheye_jpegs(calib, masks) -> list[bytes]:
@@ -56,18 +59,24 @@ def fisheye_jpegs(calib, masks) -> list[bytes]:
     return out
 
 
-def interleaved_ms(fns: dict, runs: int) -> dict[str, list[float]]:
-    """Wall times (ms) of each function over ``runs`` rounds, one call of each per round after a warm-up
-    call, so that every variant sees the same load of a shared machine."""
-    out = {k: [] for k in fns}
+def interleaved_ms(fns: dict, runs: int) -> dict[str, tuple[list[float], list[float]]]:
+    """Wall and CPU times (ms) of each function over ``runs`` rounds, one call of each per round after a
+    warm-up call, so that every variant sees the same load of a shared machine."""
+    out = {k: ([], []) for k in fns}
     for k, fn in fns.items():
         fn()
     for _ in range(runs):
         for k, fn in fns.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fn()
-            out[k].append(1000.0 * (time.perf_counter() - t0))
+            out[k][0].append(1000.0 * (time.perf_counter() - t0))
+            out[k][1].append(1000.0 * (time.process_time() - c0))
     return out
+
+
+def _blend_fraction(rs, R_S_P) -> float:
+    """Fraction of the coarse cells the regions path blends (the rest is one camera's remap)."""
+    return float((classify_cells(rs, coarse_maps(rs.fs, R_S_P)) == 3).mean())
 
 
 def main() -> None:
@@ -109,24 +118,38 @@ def main() -> None:
         a, b = decode()
         stitch_levelled(fs, a, b, R_S_P, out=out)
 
+    rs = build_regions(calib, cfg, tuple(masks))
+
+    def regions():
+        a, b = decode()
+        stitch_regions(rs, a, b, R_S_P, out=out)
+
     exact = rotate_equirect(stitch(maps, *imgs), R_S_P)
     fold = stitch_levelled(fs, *imgs, R_S_P)
-    fold1 = stitch_levelled(build_folded(calib, cfg.model_copy(update={"coarse_step_deg": 1e-6}), tuple(masks)),
-                            *imgs, R_S_P)
+    step1 = cfg.model_copy(update={"coarse_step_deg": 1e-6})
+    fold1 = stitch_levelled(build_folded(calib, step1, tuple(masks)), *imgs, R_S_P)
+    reg = stitch_regions(rs, *imgs, R_S_P)
+    reg1 = stitch_regions(build_regions(calib, step1, tuple(masks)), *imgs, R_S_P)
     fns = {"decode both JPEGs": decode,
            "stitch (2 remaps + blend)": lambda: stitch(maps, *imgs),
            "level (map + remap)": lambda: rotate_equirect(eq, R_S_P),
            "total per panorama, two_pass": full,
            "folded: coarse maps only": lambda: coarse_maps(fs, R_S_P),
            "total per panorama, folded": folded,
+           "total per panorama, regions": regions,
            "plain cv2.remap x2, same maps": lambda: remap_pair(maps, *imgs)}
     times = interleaved_ms(fns, args.runs)
     print(f"# {machine()}\n# cameras {calib.cam0.lens.size}, equirect {W}x{H}, one core (cv2 threads 1), "
-          f"maps built once in {t_maps:.2f} s; interleaved runs: median (min) of {args.runs}")
-    for k, v in times.items():
-        print(f"{k:36s} {np.median(v):8.1f} ms  ({min(v):.1f})")
+          f"maps built once in {t_maps:.2f} s; regions blends {_blend_fraction(rs, R_S_P):.1%} of the cells; "
+          f"interleaved runs: wall median (min), CPU median, of {args.runs}")
+    plain = np.median(times["plain cv2.remap x2, same maps"][1])
+    for k, (wall, cpu) in times.items():
+        print(f"{k:36s} {np.median(wall):8.1f} ms ({min(wall):.1f})  cpu {np.median(cpu):7.1f} ms "
+              f"= {np.median(cpu) / plain:.2f} x plain")
     for name, (x, y) in {"folded vs folded at step 1 (exact maps)": (fold, fold1),
-                         "folded vs two_pass": (fold, exact), "folded step 1 vs two_pass": (fold1, exact)}.items():
+                         "regions vs regions at step 1 (exact)": (reg, reg1), "regions vs folded": (reg, fold),
+                         "regions vs two_pass": (reg, exact), "folded vs two_pass": (fold, exact),
+                         "folded step 1 vs two_pass": (fold1, exact)}.items():
         d = np.abs(x.astype(np.int16) - y.astype(np.int16)).mean(axis=2)
         print(f"{name:40s} |diff| 0-255: mean {d.mean():.3f}, p99 {np.percentile(d, 99):.2f}, max {d.max():.1f}")
 

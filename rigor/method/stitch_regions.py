@@ -37,7 +37,7 @@ from rigor.config.capture_in import StitchConfig
 from rigor.core.rig import RigCalibration
 from rigor.method.stitch_folded import FoldedStitch, build_folded, coarse_maps
 
-BAND_ROWS = 4  # coarse cell rows per band (32 px at the full Hilti size)
+BAND_ROWS = 6  # coarse cell rows per band (48 px at the full Hilti size; 4 and 8 measured slower)
 MARGIN_PX = 3.0  # taps (sqrt 2) + nearest-pixel lookup (sqrt 2 / 2) + fixed point (1/32) + slack
 COPY0, COPY1, BLACK, BLEND = 0, 1, 2, 3
 
