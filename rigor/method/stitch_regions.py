@@ -38,19 +38,18 @@ from rigor.core.rig import RigCalibration
 from rigor.method.stitch_folded import FoldedStitch, build_folded, coarse_maps
 
 BAND_ROWS = 6  # coarse cell rows per band (48 px at the full Hilti size; 4 and 8 measured slower)
-MARGIN_PX = 3.0  # taps (sqrt 2) + nearest-pixel lookup (sqrt 2 / 2) + fixed point (1/32) + slack
+MARGIN_PX = 3.0  # taps (sqrt 2) + nearest-pixel lookup (at most sqrt 2) + fixed point (1/32)
 COPY0, COPY1, BLACK, BLEND = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
 class RegionStitch:
-    """Per calibration: the folded path's tables ``fs`` and per camera (h, w) float32 distance images (px)
-    ``clear`` (to the nearest pixel of weight 0, the image's outside included) and ``absent`` (to the nearest
-    pixel of weight > 0)."""
+    """Per calibration: the folded path's tables ``fs`` and per camera (h, w, 2) float32 distance images
+    (px): channel 0 ``clear`` (to the nearest pixel of weight 0, the image's outside included), channel 1
+    ``absent`` (to the nearest pixel of weight > 0)."""
 
     fs: FoldedStitch
-    clear: tuple[np.ndarray, np.ndarray]
-    absent: tuple[np.ndarray, np.ndarray]
+    dists: tuple[np.ndarray, np.ndarray]
 
     @property
     def size(self) -> tuple[int, int]:
@@ -67,19 +66,16 @@ def _distance(src: np.ndarray, outside: int) -> np.ndarray:
 def build_regions(calib: RigCalibration, cfg: StitchConfig, masks: tuple = (None, None)) -> RegionStitch:
     """The per-calibration part of the regions path; ``masks`` (h, w) uint8, 255 = not image, or None."""
     fs = build_folded(calib, cfg, masks)
-    clear = tuple(_distance((q > 0).astype(np.uint8), 0) for q in fs.q)
-    absent = tuple(_distance((q == 0).astype(np.uint8), 1) for q in fs.q)
-    return RegionStitch(fs, clear, absent)
+    dists = tuple(cv2.merge([_distance((q > 0).astype(np.uint8), 0), _distance((q == 0).astype(np.uint8), 1)])
+                  for q in fs.q)
+    return RegionStitch(fs, dists)
 
 
-def _lookups(dists: tuple[np.ndarray, ...], uv: np.ndarray, trust: np.ndarray) -> list[np.ndarray]:
-    """Each of ``dists`` (h, w) float32 at the nearest pixel of the coarse map ``uv`` (..., 2); 0 where the
-    sample is untrusted or outside the image (no claim made there)."""
-    h, w = dists[0].shape
-    u, v = uv[..., 0], uv[..., 1]
-    inside = (trust > 0) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
-    flat = np.where(inside, (v + 0.5).astype(np.intp) * w + (u + 0.5).astype(np.intp), 0)
-    return [np.where(inside, d.ravel()[flat], np.float32(0)) for d in dists]
+def _lookups(dists: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``dists`` (h, w, 2) float32 at the nearest pixel of the coarse map ``uv`` (..., 2) float32: (clear,
+    absent), 0 outside the image (no claim made there; an untrusted sample is at -10, outside)."""
+    got = cv2.remap(dists, uv, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return got[..., 0], got[..., 1]
 
 
 def _cell_min4(a: np.ndarray) -> np.ndarray:
@@ -94,13 +90,13 @@ def classify_cells(rs: RegionStitch, coarse) -> np.ndarray:
     """Per coarse cell (hc+1, wc+1) int8: COPY0, COPY1, BLACK or BLEND (module docstring), from
     :func:`rigor.method.stitch_folded.coarse_maps`' output ``coarse``."""
     full, none = [], []
-    for (uv, trust), clear, absent in zip(coarse, rs.clear, rs.absent):
+    for (uv, trust), dists in zip(coarse, rs.dists):
         t = (trust > 0).astype(np.uint8)
         all4, any4 = _cell_min4(t) > 0, _cell_max4(t) > 0
         u, v = uv[..., 0], uv[..., 1]
         du, dv = _cell_max4(u) - _cell_min4(u), _cell_max4(v) - _cell_min4(v)
         d = np.sqrt(du * du + dv * dv) + np.float32(MARGIN_PX)
-        c, a = (_cell_max4(x) for x in _lookups((clear, absent), uv, trust))
+        c, a = (_cell_max4(x) for x in _lookups(dists, uv))
         full.append(all4 & (c >= d))
         none.append(~any4 | (all4 & (a >= d)))
     cls = np.full(full[0].shape, BLEND, np.int8)
@@ -144,11 +140,12 @@ class _Band:
     """One band of cell rows I0..I1 (pixel rows ``rows``) of one frame: each camera's fixed-point maps over
     the columns it is needed in, then the runs of cells written into ``out``."""
 
-    def __init__(self, rs: RegionStitch, coarse, edges, I0: int, I1: int, bufs):
+    def __init__(self, rs: RegionStitch, coarse, trust, edges, I0: int, I1: int, bufs):
         self.rs, self.coarse, self.edges, self.I0, self.I1 = rs, coarse, edges, I0, I1
         self.rows = slice(edges[0][I0], edges[0][I1])
         n = self.rows.stop - self.rows.start
         self.maps = [(m1[:n], m2[:n]) for m1, m2 in bufs]
+        self.trust = trust
 
     def cols(self, J0: int, J1: int) -> slice:
         return slice(self.edges[1][J0], self.edges[1][J1])
@@ -167,14 +164,15 @@ class _Band:
         return cv2.remap(src, m1[:, cols], m2[:, cols], cv2.INTER_LINEAR, dst=dst, borderMode=cv2.BORDER_CONSTANT)
 
     def weight(self, k: int, r: np.ndarray, J0: int, J1: int, cols: slice) -> np.ndarray:
-        """Camera k's blend weight over a run: its remapped weight channel times the upsampled trust."""
-        q = cv2.extractChannel(r, 3)
-        trust = self.coarse[k][1]
+        """Camera k's blend weight over a run: its remapped weight channel times the upsampled trust, both
+        cameras' weights over the folded path's common scale c (the blend is scale-free)."""
+        trust = self.trust[k]
         sub = trust[self.I0:self.I1 + 1, J0:J1 + 1]
-        if sub.min() == sub.max():  # the usual case inside the overlap: trusted at every corner
-            return cv2.multiply(q, float(sub.flat[0]), dtype=cv2.CV_32F)
+        if sub.min() == sub.max():  # the usual case: trusted at every corner
+            w = r[..., 3].astype(np.float32)
+            return w if sub.flat[0] == 1 else w * sub.flat[0]
         t = _sub_upsample(trust, self.rs.fs.step, self.I0, self.I1, J0, J1, self.rows, cols)
-        return cv2.multiply(q, t, dtype=cv2.CV_32F)
+        return cv2.multiply(cv2.extractChannel(r, 3), t, dtype=cv2.CV_32F)
 
 
 def stitch_regions(rs: RegionStitch, img0: np.ndarray, img1: np.ndarray, R_S_P: np.ndarray,
@@ -190,9 +188,10 @@ def stitch_regions(rs: RegionStitch, img0: np.ndarray, img1: np.ndarray, R_S_P: 
     edges = (_edges(cls.shape[0], fs.step, H), _edges(cls.shape[1], fs.step, W))
     n = BAND_ROWS * fs.step + fs.step
     bufs = [(np.empty((n, W, 2), np.int16), np.empty((n, W), np.uint16)) for _ in (0, 1)]
+    trust = [t / np.float32(fs.c[0]) for _, t in coarse]  # both cameras' trust x c over one common scale
     imgs, src4 = (img0, img1), [None, None]
     for I0 in range(0, cls.shape[0], BAND_ROWS):
-        band = _Band(rs, coarse, edges, I0, min(I0 + BAND_ROWS, cls.shape[0]), bufs)
+        band = _Band(rs, coarse, trust, edges, I0, min(I0 + BAND_ROWS, cls.shape[0]), bufs)
         col = band_columns(cls, I0)
         for k, copy in ((0, COPY0), (1, COPY1)):
             band.fill_maps(k, (col == copy) | (col == BLEND))
