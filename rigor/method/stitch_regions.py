@@ -14,17 +14,18 @@ and camera, from the coarse map alone:
 The test for the taps: a pixel's map value is a bilinear (convex) combination of the cell's four corner
 values, so it lies within ``d`` (the diagonal of the corners' bounding box in the fisheye) of every corner,
 and its taps within ``d + sqrt(2)``. Two distance images per camera, built once per calibration
-(:func:`build_regions`), give each fisheye pixel's distance to the nearest weight-0 pixel (``clear``) and to the
-nearest weight > 0 pixel (``absent``), read at the corners' nearest pixels (0 outside the image): full needs ``clear >= d +
-MARGIN_PX`` at some corner, none ``absent >= d + MARGIN_PX`` (``MARGIN_PX`` covers the taps, the rounding to
-the nearest pixel and the maps' 1/32 px fixed point).
+(:func:`build_regions`), give each fisheye pixel's distance to the nearest weight-0 pixel (``clear``) and to
+the nearest weight > 0 pixel (``absent``), read at the corners' nearest pixels (0 outside the image): full
+needs ``clear >= d + MARGIN_PX`` at some corner, none ``absent >= d + MARGIN_PX`` (``MARGIN_PX`` covers the
+taps, the nearest-pixel lookup and the maps' 1/32 px fixed point).
 
 Cells where one camera is full and the other none are a plain 3-channel remap of that camera (there the
 folded blend returns that camera's pixel); cells where both are none are black; the rest (the overlap band,
-the device masks' and the fields' edges) are stitched exactly as the folded path does (image + weight channel,
+the device masks' and the fields' edges) are stitched as the folded path does (image + weight channel,
 trust, ``cv2.blendLinear``). Cells are grouped into bands of ``BAND_ROWS`` cell rows and, per band, runs of
 columns of one class; a band's column takes a class only when all its cells have it, else it is blended.
-The output equals the folded path's up to the float rounding of the sub-block map upsampling.
+The output equals the folded path's up to rounding (at most 1 / 255: the sub-block upsampling, and both blend
+weights divided by their common scale).
 """
 from __future__ import annotations
 
