@@ -1,13 +1,16 @@
+import dataclasses
+
 import cv2
 import numpy as np
 
 from rigor.config.capture_in import StitchConfig
+from rigor.geometry.fisheye import FisheyeModel
 from rigor.geometry.so3 import rot_x, rot_y, rot_z
 from rigor.method.level import levelling_rotation, rotate_equirect
 from rigor.method.stitch import R_S_CAM0, build_maps, stitch
 from rigor.method.stitch_folded import _upsample, coarse_maps, stitch_levelled
-from rigor.method.stitch_regions import (BLEND, COPY0, COPY1, _edges, band_columns, build_regions, classify_cells,
-                                         stitch_regions)
+from rigor.method.stitch_regions import (BLACK, BLEND, COPY0, COPY1, _edges, band_columns, build_regions,
+                                         classify_cells, stitch_regions)
 from tests.bag_helpers import toy_rig
 
 CFG8 = StitchConfig(width_px=512, coarse_step_deg=5.625)  # 8 px coarse cells, the full-size default's step
@@ -107,3 +110,22 @@ def test_device_mask_pixels_are_not_taken_and_out_is_written():
     assert (out == 255).all(axis=2).mean() < 0.002
     grey = stitch_regions(rs, imgs[0] * 0 + 128, imgs[1], _tilt())
     assert np.abs(out.astype(float) - grey.astype(float)).mean() > 1.0  # cam0's unmasked half is used
+
+
+def test_an_eucm_rig_with_uncovered_cells():
+    # a narrower EUCM lens leaves cells no camera sees: those are black, the rest as the folded path
+    rig = toy_rig(148, 144)
+    lens = FisheyeModel("eucm", (0.6, 1.1, 45.0, 45.0, 73.9, 71.2), (), (148, 144))
+    rig = dataclasses.replace(rig, cam0=dataclasses.replace(rig.cam0, lens=lens),
+                              cam1=dataclasses.replace(rig.cam1, lens=lens))
+    imgs = [np.full((144, 148, 3), 200, np.uint8), np.full((144, 148, 3), 90, np.uint8)]
+    rs = build_regions(rig, CFG8, (_mask(rig), None))
+    got = stitch_regions(rs, *imgs, _tilt())
+    assert np.abs(got.astype(np.int16) - stitch_levelled(rs.fs, *imgs, _tilt()).astype(np.int16)).max() <= 1
+    cls = classify_cells(rs, coarse_maps(rs.fs, _tilt()))
+    W, H = rs.size
+    ys, xs = _edges(cls.shape[0], rs.fs.step, H), _edges(cls.shape[1], rs.fs.step, W)
+    black = [(i, j) for i, j in zip(*np.nonzero(cls == BLACK)) if ys[i + 1] > ys[i] and xs[j + 1] > xs[j]]
+    assert len(black) > 0.01 * cls.size
+    for i, j in black[::7]:
+        assert got[ys[i]:ys[i + 1], xs[j]:xs[j + 1]].max() == 0
