@@ -34,9 +34,10 @@ class StitchConfig(Section):
         "remap per camera straight into the levelled equirect over the whole equirect, its maps computed per "
         "frame on a coarse grid (coarse_step_deg) and upsampled; two_pass = stitch in the rig frame with maps "
         "built once, then rotate the equirect (exact maps, one more bilinear interpolation)")
-    coarse_step_deg: float = Field(1.0, gt=0, description="regions and folded paths: spacing (deg of longitude) of the "
-                                   "coarse grid its per-frame maps are computed on, floor(W deg / 360) pixels "
-                                   "(8 at 2944 px wide; below 1 px: every pixel, exact maps)")
+    coarse_step_deg: float = Field(1.0, gt=0, description="regions and folded paths: spacing (deg of "
+                                   "longitude) of the coarse grid its per-frame maps are computed on, "
+                                   "floor(W deg / 360) pixels (8 at 2944 px wide; below 1 px: every pixel, exact "
+                                   "maps)")
 
 
 class LevelConfig(Section):
