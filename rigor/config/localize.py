@@ -22,9 +22,9 @@ class LocalizeConfig(Section):
         0.3, gt=0, description="refinement: distances truncated at this, so clutter and walls that are not in the "
         "plan (or not built yet) cost a constant")
     register_window_s: float | None = Field(
-        60.0, gt=0, description="global fit: only the cloud points whose nearest panorama lies within this many "
-        "seconds of the initial pose's time are registered (a long walk's drift elsewhere would blur its walls; "
-        "the plan factors then place the rest); None = the whole cloud")
+        None, gt=0, description="global fit: only the cloud points whose nearest panorama lies within this many "
+        "seconds of the initial pose's time are registered (a long walk's drift elsewhere blurs its walls; the "
+        "plan factors then place the rest); None = the whole cloud")
     search_radius_m: float = Field(4.0, gt=0, description="global fit: translations searched about the initial pose")
     search_yaw_deg: float = Field(
         20.0, gt=0, le=180, description="global fit: yaw searched either side of the initial pose (180 = all)")
