@@ -29,3 +29,22 @@ def prefect_harness():
 
     with prefect_test_harness(server_startup_timeout=90):
         yield
+
+
+@pytest.fixture(scope="session")
+def moto_s3():
+    """One moto S3 server in its own process (tests/s3_helpers.py) for the session's object-store tests."""
+    from s3_helpers import SpawnedMotoS3
+
+    server = SpawnedMotoS3()
+    yield server
+    server.stop()
+
+
+@pytest.fixture
+def s3_bucket(moto_s3, monkeypatch) -> str:
+    """A fresh bucket on the session's moto server, with the AWS_* variables pointing at it."""
+    for name, value in moto_s3.env().items():
+        monkeypatch.setenv(name, value)
+    monkeypatch.setenv("RIGOR_STORE_OPTIONS", "")  # restored at teardown, also when a command sets it
+    return moto_s3.bucket()

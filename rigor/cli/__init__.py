@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 
 from rigor.errors import RigorError
@@ -76,6 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         for handler in logging.getLogger().handlers:
             handler.addFilter(quiet_run_records)
     try:
+        if getattr(args, "store_options", None):
+            from rigor.io.store_fs import STORE_OPTIONS_ENV, parse_store_options
+
+            parse_store_options(args.store_options, "--store-options")
+            os.environ[STORE_OPTIONS_ENV] = args.store_options  # every store of this command and its children
         return int(args.func(args) or 0)
     except RigorError as exc:
         print(f"rigor: error: {exc}", file=sys.stderr)

@@ -22,9 +22,17 @@ def add_config_args(p, preset_default: str = "paper", preset_help: str = "named 
                    help="override any config field, e.g. --set verify.scale_max=1.3 (YAML value)")
     p.add_argument("--camera-height-m", type=float, help="camera height above the floor (m): scale a non-metric "
                    "predictor's walk from the floor plane below it (config scale.camera_height_m)")
-    p.add_argument("--store", help="artifact store URL (default OUT/artifacts); share it between runs/workers")
+    p.add_argument("--store", help="artifact store URL (default OUT/artifacts), e.g. s3://bucket/prefix; share "
+                   "it between runs/workers")
+    add_store_options_arg(p)
     p.add_argument("--force", action="store_true", help="allow an output directory of another capture")
     p.add_argument("--no-flow", action="store_true", help="run the stages directly, without Prefect")
+
+
+def add_store_options_arg(p) -> None:
+    p.add_argument("--store-options", metavar="JSON", help="storage options of a store URL as a JSON object, "
+                   "e.g. '{\"endpoint_url\": \"http://minio:9000\"}' (sets RIGOR_STORE_OPTIONS; credentials "
+                   "rather in AWS_* variables: see docs/deployment.md)")
 
 
 def config_from_args(args, synthetic: bool) -> RigorConfig:

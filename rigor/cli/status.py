@@ -10,6 +10,7 @@ import json
 import sys
 from typing import Any
 
+from rigor.cli.options import add_store_options_arg
 from rigor.errors import RigorError
 from rigor.io import runlog
 
@@ -19,6 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("dir", help="run output directory (the one holding run.json)")
     p.add_argument("--json", action="store_true", help="machine-readable output with the same content")
     p.add_argument("--store", default=None, help="artifact store URL (default: the one run.json names)")
+    add_store_options_arg(p)
     p.set_defaults(func=run)
 
 

@@ -5,6 +5,7 @@ import time
 from pathlib import Path
 
 from rigor.cli.bag_options import add_bag_args, bag_overrides, stitch_from_args, synthetic_bag
+from rigor.cli.options import add_store_options_arg
 from rigor.errors import CaptureError
 
 
@@ -19,6 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. --set stitch.width_px=2048")
     p.add_argument("--store", help="artifact store URL (default: OUT.artifacts beside the capture folder)")
+    add_store_options_arg(p)
     p.set_defaults(func=run)
 
 

@@ -5,7 +5,7 @@ Layout below the store root (a local directory or any fsspec URL)::
     <kind>/<key[:2]>/<key>.zarr/            one group; arrays chunked along the leading axis, Zstd
     <kind>/<key[:2]>/<key>.zarr/.complete   JSON marker written LAST: kind, key, checksums, summary
     <kind>/<key[:2]>/<key>.json             small JSON artifacts (one object, checksum inside)
-    .locks/<key>.lock                       per-unit locks (rigor.io.store_lock)
+    .locks/<key>.lock                       per-unit locks (rigor.io.store_lock, store_lease)
     .quarantine/                            corrupted artifacts moved aside (local stores)
 
 An artifact without its marker does not exist. On a local directory the group is written under a temporary
@@ -33,7 +33,8 @@ from zarr.codecs import ZstdCodec
 from rigor.errors import ArtifactError
 from rigor.io.store_fs import StoreFS
 from rigor.io.store_keys import array_digest, canonical_json, chunks_for, make_key
-from rigor.io.store_lock import lease_lock, local_lock
+from rigor.io.store_lease import cas_lease, settle_lease
+from rigor.io.store_lock import local_lock
 
 log = logging.getLogger(__name__)
 
@@ -86,10 +87,10 @@ class ArtifactStore:
             self.fs.quarantine(zpath, "unreadable completion marker")
             return None
         jpath = self._path(kind, key, "json")
-        if not self.fs.exists(jpath):
-            return None
         try:
             doc = self.fs.read_json(jpath)
+        except (FileNotFoundError, NotADirectoryError):
+            return None
         except (ValueError, OSError):
             self.fs.quarantine(jpath, "unreadable JSON artifact")
             return None
@@ -219,13 +220,19 @@ class ArtifactStore:
     # --- locking and the compute-once protocol --------------------------------------------------------
     @contextmanager
     def lock(self, key: str, timeout_s: float = 3600.0, *, ttl_s: float = 120.0) -> Iterator[dict]:
-        """Exclusive lock on one unit key across threads and processes (see rigor.io.store_lock).
+        """Exclusive lock on one unit key across threads and processes: ``flock`` on a local store, a lease
+        object on a remote one (conditional writes where the server honours them; rigor.io.store_lease).
 
         Raises:
             LockTimeoutError: still held by someone else after ``timeout_s``.
         """
         path = self.fs.join(".locks", f"{key}.lock")
-        ctx = local_lock(path, timeout_s) if self.fs.is_local else lease_lock(self.fs, path, timeout_s, ttl_s)
+        if self.fs.is_local:
+            ctx = local_lock(path, timeout_s)
+        elif (cas := self.fs.conditional()) is not None:
+            ctx = cas_lease(cas, self.fs.url(path), path, timeout_s, ttl_s)
+        else:
+            ctx = settle_lease(self.fs, path, timeout_s, ttl_s)
         with ctx as owner:
             yield owner
 

@@ -4,6 +4,13 @@ Local directories (a plain path or ``file://``) use ``os`` calls, so a publish i
 Anything else (``memory://``, ``s3://``, ``gs://`` ... when the user has the fsspec driver installed) goes
 through fsspec; there a publish is "write everything, then the completion marker last" because object
 stores have no atomic directory rename.
+
+Storage options (endpoint, credentials, ...) are the fsspec driver's keyword arguments: given by the
+caller, else (for URLs, not local paths) the JSON object in ``$RIGOR_STORE_OPTIONS`` (what
+``--store-options`` sets), else none; the driver's own defaults apply beneath (s3fs/botocore read
+``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID``, ``AWS_SECRET_ACCESS_KEY``, ``AWS_PROFILE``, ...). On ``s3://``
+the listings cache is off by default (other workers write to the same prefix, and a cached listing would
+hide their artifacts), and so is s3fs's split download of large objects (ours are far below its 50 MB).
 """
 from __future__ import annotations
 
@@ -11,6 +18,7 @@ import json
 import logging
 import os
 import shutil
+import threading
 import uuid
 from pathlib import Path
 from typing import Any
@@ -20,9 +28,35 @@ import zarr
 from fsspec.implementations.local import LocalFileSystem
 from zarr.storage import FsspecStore, LocalStore
 
-from rigor.errors import ArtifactError
+from rigor.errors import ArtifactError, ConfigError
+from rigor.io.store_cas import S3Conditional, conditional_writes
 
 log = logging.getLogger(__name__)
+
+STORE_OPTIONS_ENV = "RIGOR_STORE_OPTIONS"
+BUCKET_PROTOCOLS = {"s3", "s3a", "gs", "gcs", "az", "abfs", "abfss"}  # the first path part is a bucket
+
+
+def parse_store_options(text: str, source: str = STORE_OPTIONS_ENV) -> dict[str, Any]:
+    """A JSON object of fsspec storage options, e.g. ``{"endpoint_url": "http://minio:9000"}``."""
+    try:
+        opts = json.loads(text)
+    except ValueError as exc:
+        raise ConfigError(f"{source} must be a JSON object of storage options, e.g. "
+                          f'\'{{"endpoint_url": "http://host:9000"}}\' ({exc})') from None
+    if not isinstance(opts, dict):
+        raise ConfigError(f"{source} must be a JSON object of storage options, not {type(opts).__name__}")
+    return opts
+
+
+def storage_options_for(url: str, given: dict[str, Any] | None) -> dict[str, Any]:
+    """The storage options a store at ``url`` opens with (see the module docstring)."""
+    env = os.environ.get(STORE_OPTIONS_ENV) if "://" in url and not url.startswith("file://") else None
+    opts = dict(given) if given is not None else (parse_store_options(env) if env else {})
+    if url.startswith(("s3://", "s3a://")):
+        opts.setdefault("use_listings_cache", False)
+        opts.setdefault("max_concurrency", 1)  # else s3fs asks each object's size (a HEAD) before reading it
+    return opts
 
 
 class StoreFS:
@@ -34,8 +68,8 @@ class StoreFS:
     """
 
     def __init__(self, url: str | os.PathLike, storage_options: dict[str, Any] | None = None) -> None:
-        self.storage_options = dict(storage_options or {})
         text = os.fspath(url)
+        self.storage_options = storage_options_for(text, storage_options)
         try:
             self.fs, root = fsspec.core.url_to_fs(text, **self.storage_options)
         except (ImportError, ValueError) as exc:
@@ -43,6 +77,27 @@ class StoreFS:
                                 "(install the fsspec driver for this URL, e.g. s3fs for s3://)") from exc
         self.is_local = isinstance(self.fs, LocalFileSystem)
         self.root = str(Path(root).resolve()) if self.is_local else root.rstrip("/")
+        self._cas: S3Conditional | None | bool = False  # False: not probed yet
+        self._cas_lock = threading.Lock()
+
+    def conditional(self) -> S3Conditional | None:
+        """The store's conditional writes (probed once, rigor.io.store_cas), None when it has none."""
+        with self._cas_lock:
+            if self._cas is False:
+                self._cas = None if self.is_local else conditional_writes(self.fs, self.join(".locks"),
+                                                                          self.url(self.root))
+            return self._cas
+
+    def check_reachable(self) -> None:
+        """Raise ArtifactError when a remote store's bucket (or top folder) cannot be reached."""
+        protocols = {self.fs.protocol} if isinstance(self.fs.protocol, str) else set(self.fs.protocol)
+        if self.is_local or not protocols & BUCKET_PROTOCOLS:
+            return
+        top = self.root.split("/", 1)[0]
+        if not self.fs.exists(top):
+            raise ArtifactError(f"artifact store {self.url(self.root)}: {top!r} does not exist or cannot be "
+                                "reached: create the bucket, or check the endpoint and credentials "
+                                "(AWS_ENDPOINT_URL, AWS_ACCESS_KEY_ID, ... or --store-options)")
 
     # --- paths ----------------------------------------------------------------------------------------
     def join(self, *parts: str) -> str:
@@ -63,8 +118,7 @@ class StoreFS:
     def read_text(self, path: str) -> str:
         if self.is_local:
             return Path(path).read_text()
-        with self.fs.open(path, "r") as f:
-            return f.read()
+        return self.fs.cat_file(path).decode()  # one GET (open() would ask HEAD, then list when missing)
 
     def write_text(self, path: str, text: str) -> None:
         """Write a small file so that readers see either nothing or the whole text."""
@@ -149,4 +203,4 @@ class StoreFS:
 
     def open_group(self, path: str, *, mode: str) -> zarr.Group:
         return zarr.open_group(store=self.zarr_store(path, read_only=(mode == "r")), mode=mode,
-                               zarr_format=3 if mode != "r" else None)
+                               zarr_format=3)  # every artifact is v3: no probing for v2 metadata

@@ -5,11 +5,8 @@ holder dies (no stale locks after a crash or ``kill -9``), and two threads of on
 because each acquisition opens its own file description. Lock files are left in place (unlinking a flock
 file races with a waiter holding the old inode); they are a few hundred bytes each.
 
-Remote stores (object stores have no locks) use a lease object ``<root>/.locks/<key>.lock`` holding an
-owner token and an expiry that a heartbeat thread renews. Limits: acquiring is "write, wait, read back",
-which is not a true compare-and-swap, so two workers racing inside the same ~0.2 s window may both compute
-the unit. That is harmless (writes are content-keyed and idempotent), only wasted work; a holder that dies
-blocks others for at most ``ttl_s``.
+Remote stores have no flock: they hold a lease object instead (rigor.io.store_lease; with conditional
+writes on S3 a true compare-and-swap).
 """
 from __future__ import annotations
 
@@ -18,26 +15,21 @@ import fcntl
 import json
 import os
 import socket
-import threading
 import time
 import uuid
 from collections.abc import Iterator
-from typing import TYPE_CHECKING
 
 from rigor.errors import ArtifactError
 
-if TYPE_CHECKING:
-    from rigor.io.store_fs import StoreFS
-
 POLL_S = 0.05
-SETTLE_S = 0.2
 
 
 class LockTimeoutError(ArtifactError):
     """Another worker held the unit's lock for longer than the timeout."""
 
 
-def _owner() -> dict:
+def owner_record() -> dict:
+    """Who holds a lock: host, pid, a fresh token, the time (JSON)."""
     return {"host": socket.gethostname(), "pid": os.getpid(), "token": uuid.uuid4().hex,
             "created_at": time.time()}
 
@@ -59,7 +51,7 @@ def local_lock(path: str, timeout_s: float) -> Iterator[dict]:
                                            f"(holder: {_describe(path)}); raise the timeout or "
                                            "check for a hung worker") from None
                 time.sleep(POLL_S)
-        owner = _owner()
+        owner = owner_record()
         os.ftruncate(fd, 0)
         os.pwrite(fd, json.dumps(owner).encode(), 0)  # for humans only: the flock is the lock
         yield owner
@@ -75,48 +67,3 @@ def _describe(path: str) -> str:
             return f.read(300) or "unknown"
     except OSError:
         return "unknown"
-
-
-@contextlib.contextmanager
-def lease_lock(fs: StoreFS, path: str, timeout_s: float, ttl_s: float) -> Iterator[dict]:
-    """Hold a lease object at ``path`` on a remote store (see the module docstring for its limits)."""
-    owner = _owner()
-    deadline = time.monotonic() + timeout_s
-    while not _try_lease(fs, path, owner, ttl_s):
-        if time.monotonic() > deadline:
-            raise LockTimeoutError(f"lease {fs.url(path)} still held after {timeout_s:.0f} s; "
-                                   f"it expires by itself {ttl_s:.0f} s after its holder stops renewing it")
-        time.sleep(max(POLL_S, min(1.0, ttl_s / 10)))
-    stop = threading.Event()
-    beat = threading.Thread(target=_renew, args=(fs, path, owner, ttl_s, stop), daemon=True)
-    beat.start()
-    try:
-        yield owner
-    finally:
-        stop.set()
-        beat.join(timeout=5)
-        with contextlib.suppress(Exception):
-            if _read_lease(fs, path).get("token") == owner["token"]:
-                fs.remove(path)
-
-
-def _read_lease(fs: StoreFS, path: str) -> dict:
-    try:
-        return fs.read_json(path)
-    except (FileNotFoundError, ValueError, OSError):
-        return {}
-
-
-def _try_lease(fs: StoreFS, path: str, owner: dict, ttl_s: float) -> bool:
-    held = _read_lease(fs, path)
-    if held and held.get("token") != owner["token"] and held.get("expires_at", 0) > time.time():
-        return False
-    fs.write_text(path, json.dumps({**owner, "expires_at": time.time() + ttl_s}))
-    time.sleep(SETTLE_S)  # let a concurrent writer's PUT land, then see who won
-    return _read_lease(fs, path).get("token") == owner["token"]
-
-
-def _renew(fs: StoreFS, path: str, owner: dict, ttl_s: float, stop: threading.Event) -> None:
-    while not stop.wait(ttl_s / 3):
-        with contextlib.suppress(Exception):
-            fs.write_text(path, json.dumps({**owner, "expires_at": time.time() + ttl_s}))

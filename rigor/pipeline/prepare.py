@@ -70,6 +70,7 @@ def prepare_run(capture_path: str | Path, out_dir: str | Path, cfg: RigorConfig,
     backends = make_backends(cfg, capture)  # missing weights fail here, before anything is written
     out_dir.mkdir(parents=True, exist_ok=True)
     store = ArtifactStore(store_url)
+    store.fs.check_reachable()  # a missing bucket or bad credentials fail now, not in the first unit
     runlog = RunLog(out_dir / "run.json", capture=str(Path(capture_path).resolve()), input_digest=capture_key,
                     config=cfg.model_dump(mode="json"), versions=versions(), store=store.url)
     ctx = RunContext(capture=capture, cfg=cfg, store=store, out_dir=out_dir, runlog=runlog,

@@ -32,8 +32,11 @@ def _arrays(seed: int = 0) -> dict[str, np.ndarray]:
             "half": rng.random(5).astype(np.float16)}
 
 
-@pytest.fixture(params=["local", "memory"])
+@pytest.fixture(params=["local", "memory", "s3"])
 def store(request, tmp_path) -> ArtifactStore:
+    """The same tests on a local folder, fsspec's memory and S3 (a moto server, tests/s3_helpers.py)."""
+    if request.param == "s3":
+        return ArtifactStore(f"s3://{request.getfixturevalue('s3_bucket')}/store")
     url = str(tmp_path / "store") if request.param == "local" else f"memory://t-{uuid.uuid4().hex}"
     return ArtifactStore(url)
 

@@ -1,0 +1,130 @@
+"""Conditional writes of one small object on an object store: create if absent, replace or delete if unchanged.
+
+S3, and servers that follow its API, decide these on the server and atomically: ``PutObject`` with
+``If-None-Match: *`` creates the object only while the key is absent, ``If-Match: <ETag>`` replaces it
+(``DeleteObject`` with ``If-Match``: deletes it) only while it still has that ETag. The loser gets 412
+PreconditionFailed, or 409 ConditionalRequestConflict while another conditional write of the key is in
+flight. The lease locks of :mod:`rigor.io.store_lease` are built on these three calls, so two workers can
+never both hold one lease. They go through s3fs (``pipe_file(mode="create")``, ``pipe_file(IfMatch=...)``,
+``call_s3("delete_object", IfMatch=...)``; botocore >= 1.35.20).
+
+A server that ignores the headers (some older S3-compatible servers) would let every writer win, so each
+store probes once before its first lock: create one object twice, the second create must fail.
+:func:`conditional_writes` returns None when the probe fails or the store's driver is not s3fs, and the
+caller falls back (and says so).
+"""
+from __future__ import annotations
+
+import logging
+import uuid
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+LOST_CODES = ("PreconditionFailed", "ConditionalRequestConflict")  # the condition did not hold / in flight
+
+
+class S3Conditional:
+    """Compare-and-swap on single objects of an s3fs filesystem; paths are ``bucket/key`` as s3fs uses them."""
+
+    def __init__(self, fs: Any) -> None:
+        self.fs = fs
+
+    def create(self, path: str, data: bytes) -> str | None:
+        """Write ``data`` to ``path`` only if no object is there: the new ETag, or None when one exists."""
+        try:
+            out = self.fs.pipe_file(path, data, mode="create")
+        except FileExistsError:
+            return None
+        except OSError as exc:
+            if _lost(exc):
+                return None
+            raise
+        return _etag(out)
+
+    def replace(self, path: str, data: bytes, etag: str) -> str | None:
+        """Overwrite ``path`` only while it still has ``etag``: the new ETag, or None (changed or gone)."""
+        try:
+            out = self.fs.pipe_file(path, data, IfMatch=etag)
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            if _lost(exc):
+                return None
+            raise
+        return _etag(out)
+
+    def delete(self, path: str, etag: str) -> bool:
+        """Delete ``path`` only while it still has ``etag``; False when it changed or is gone."""
+        bucket, key, _ = self.fs.split_path(path)
+        try:
+            self.fs.call_s3("delete_object", Bucket=bucket, Key=key, IfMatch=etag)
+        except FileNotFoundError:
+            return False
+        except OSError as exc:
+            if _lost(exc):
+                return False
+            raise
+        finally:
+            self.fs.invalidate_cache(path)
+        return True
+
+    def read(self, path: str) -> tuple[bytes, str] | None:
+        """The object's bytes and an ETag, None when absent.
+
+        The ETag is read first: when the object changes in between, the bytes are newer than the ETag, so a
+        ``replace(path, ..., etag)`` decided on them fails instead of overwriting a version never seen.
+        """
+        try:
+            etag = self.fs.info(path)["ETag"]
+            return self.fs.cat_file(path), etag
+        except FileNotFoundError:
+            return None
+
+
+def _etag(response: Any) -> str:
+    etag = response.get("ETag") if isinstance(response, dict) else None
+    if not etag:
+        raise OSError("the object store's PutObject answer carries no ETag; conditional writes need one")
+    return etag
+
+
+def _lost(exc: BaseException) -> bool:
+    """True when s3fs's OSError stands for a failed precondition (412) or a conflicting write (409)."""
+    response = getattr(exc.__cause__, "response", None) or {}
+    code = response.get("Error", {}).get("Code")
+    status = response.get("ResponseMetadata", {}).get("HTTPStatusCode")
+    return code in LOST_CODES or status in (409, 412)
+
+
+def conditional_writes(fs: Any, probe_dir: str, url: str) -> S3Conditional | None:
+    """The store's conditional writes when its server honours them, else None (after a warning for S3).
+
+    Probes under ``probe_dir`` (the store's ``.locks``): creates one object twice; the second create must
+    fail. Costs four requests, once per store object.
+    """
+    if "s3" not in _protocols(fs):
+        log.info("store %s: no conditional writes on this filesystem; leases are write, wait, read back",
+                 url)
+        return None
+    cas, path = S3Conditional(fs), f"{probe_dir}/.probe-{uuid.uuid4().hex}"
+    try:
+        first, second = cas.create(path, b"probe"), cas.create(path, b"probe")
+    except OSError as exc:
+        first, second = None, f"error: {exc}"
+    finally:
+        try:
+            fs.rm_file(path)
+        except OSError:
+            pass
+    if first is None or second is not None:
+        log.warning("store %s: the server does not honour conditional writes (If-None-Match: *; probe "
+                    "answered %s): locks fall back to write-wait-read leases, so two workers may both "
+                    "compute one unit (the result stays correct, the work is wasted)", url, second)
+        return None
+    return cas
+
+
+def _protocols(fs: Any) -> tuple[str, ...]:
+    proto = getattr(fs, "protocol", ())
+    return (proto,) if isinstance(proto, str) else tuple(proto)
