@@ -2,7 +2,8 @@
 #   docker build -t rigor:cpu .
 #   docker build -t rigor:gpu --build-arg TORCH_VARIANT=cu128 .    # CUDA 12.8 torch wheels
 # It installs the project like scripts/setup-env.sh: libusb for open3d, the pinned packages with the
-# [da3] extra, then depth-anything-3 alone with --no-deps. No weights inside: mount them (e.g. /weights).
+# [da3] extra (and [s3]: s3fs for an s3:// artifact store), then depth-anything-3 alone with --no-deps. No weights
+# inside: mount them (e.g. /weights).
 FROM python:3.11-slim
 
 ARG TORCH_VARIANT=cpu
@@ -41,7 +42,7 @@ COPY --chown=rigor:rigor rigor ./rigor
 COPY --chown=rigor:rigor flows ./flows
 COPY --chown=rigor:rigor deploy ./deploy
 COPY --chown=rigor:rigor scripts ./scripts
-RUN pip install ".[da3]" \
+RUN pip install ".[da3,s3]" \
  && pip install --no-deps depth-anything-3==0.1.1 \
  && python -c "import open3d, rigor, flows.settings; print('rigor image ok')"
 

@@ -9,7 +9,8 @@ never both hold one lease. They go through s3fs (``pipe_file(mode="create")``, `
 ``call_s3("delete_object", IfMatch=...)``; botocore >= 1.35.20).
 
 A server that ignores the headers (some older S3-compatible servers) would let every writer win, so each
-store probes once before its first lock: create one object twice, the second create must fail.
+store probes once before its first lock (:func:`conditional_writes`: create, replace and delete one object
+with wrong and right conditions).
 :func:`conditional_writes` returns None when the probe fails or the store's driver is not s3fs, and the
 caller falls back (and says so).
 """
@@ -100,29 +101,44 @@ def _lost(exc: BaseException) -> bool:
 def conditional_writes(fs: Any, probe_dir: str, url: str) -> S3Conditional | None:
     """The store's conditional writes when its server honours them, else None (after a warning for S3).
 
-    Probes under ``probe_dir`` (the store's ``.locks``): creates one object twice; the second create must
-    fail. Costs four requests, once per store object.
+    Probes under ``probe_dir`` (the store's ``.locks``) with one object: a second create, a replace and a
+    delete with a wrong ETag must fail, the same with the right ETag succeed. Six requests, once per store.
     """
     if "s3" not in _protocols(fs):
-        log.info("store %s: no conditional writes on this filesystem; leases are write, wait, read back",
-                 url)
+        log.info("store %s: no conditional writes on this filesystem; leases are write, wait, read back", url)
         return None
     cas, path = S3Conditional(fs), f"{probe_dir}/.probe-{uuid.uuid4().hex}"
     try:
-        first, second = cas.create(path, b"probe"), cas.create(path, b"probe")
+        failed = _probe(cas, path)
     except OSError as exc:
-        first, second = None, f"error: {exc}"
+        failed = f"error: {exc}"
     finally:
         try:
             fs.rm_file(path)
         except OSError:
             pass
-    if first is None or second is not None:
-        log.warning("store %s: the server does not honour conditional writes (If-None-Match: *; probe "
-                    "answered %s): locks fall back to write-wait-read leases, so two workers may both "
-                    "compute one unit (the result stays correct, the work is wasted)", url, second)
+    if failed:
+        log.warning("store %s: the server does not honour conditional writes (probe: %s): locks fall back to "
+                    "write-wait-read leases, so two workers may both compute one unit (the result stays "
+                    "correct, the work is wasted)", url, failed)
         return None
     return cas
+
+
+def _probe(cas: S3Conditional, path: str) -> str | None:
+    """What misbehaved, or None when every conditional call answered as S3 specifies."""
+    wrong = '"00000000000000000000000000000000"'
+    first = cas.create(path, b"probe")
+    if first is None or cas.create(path, b"again") is not None:
+        return "a second PutObject with If-None-Match: * succeeded"
+    if cas.replace(path, b"x", wrong) is not None:
+        return "PutObject with a wrong If-Match succeeded"
+    second = cas.replace(path, b"y", first)
+    if second is None:
+        return "PutObject with the right If-Match failed"
+    if cas.delete(path, wrong) or not cas.delete(path, second):
+        return "DeleteObject does not follow If-Match"
+    return None
 
 
 def _protocols(fs: Any) -> tuple[str, ...]:

@@ -1,10 +1,11 @@
-"""`rigor run --store s3://bucket/prefix` against an S3 server (moto, tests/s3_helpers.py): publish, verify,
-reuse, an object altered on the server caught and recomputed, and two worker processes computing a
-two-sequence batch on one store with no result lost and every duplicate counted."""
+"""`rigor run --store s3://bucket/prefix` against an S3 server (moto, tests/s3_helpers.py): publish; a second
+run reuses every unit except the one whose object was altered on the server, which is caught and computed
+again; two worker processes computing a two-sequence batch on one store, no result lost, duplicates counted."""
 from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import sys
 from collections import Counter
@@ -47,7 +48,7 @@ def _outputs(out: Path) -> dict[str, bytes]:
     return {name: (out / "reconstruction" / name).read_bytes() for name in OUTPUTS}
 
 
-def test_run_publishes_reuses_and_recomputes_an_altered_object(captures, s3_bucket, moto_s3, tmp_path,
+def test_run_publishes_then_reuses_all_but_an_altered_object(captures, s3_bucket, moto_s3, tmp_path,
                                                                monkeypatch):
     url, out, capture = f"s3://{s3_bucket}/rigor", tmp_path / "out", captures(1)[0]
     assert main(["run", str(capture), "--out", str(out), "--store", url, *SMALL]) == 0
@@ -59,27 +60,33 @@ def test_run_publishes_reuses_and_recomputes_an_altered_object(captures, s3_buck
     assert not [k for k in keys if "/.locks/" in k]  # every lease released
     first = _outputs(out)
 
-    monkeypatch.delenv("AWS_ENDPOINT_URL")  # the second way in: the endpoint as a storage option
-    opts = json.dumps({"endpoint_url": moto_s3.endpoint})
-    assert main(["run", str(capture), "--out", str(out), "--store", url, "--store-options", opts, *SMALL]) == 0
-    assert set(_statuses(out)) == {"reused"}  # a second run computes nothing
-
     victim = next(u for u in record.units if u.stage == "predict")
-    chunk = sorted(k for k in keys if k.startswith(f"rigor/{victim.kind}/{victim.key[:2]}/{victim.key}.zarr/depth/c"))[0]
+    group = f"rigor/{victim.kind}/{victim.key[:2]}/{victim.key}.zarr"
+    chunk = sorted(k for k in keys if k.startswith(f"{group}/depth/c/"))[0]
     body = bytearray(moto_s3.client().get_object(Bucket=s3_bucket, Key=chunk)["Body"].read())
     body[len(body) // 2] ^= 0xFF  # one flipped byte, written straight to the server
     moto_s3.client().put_object(Bucket=s3_bucket, Key=chunk, Body=bytes(body))
+    monkeypatch.delenv("AWS_ENDPOINT_URL")  # the second way in: the endpoint as a storage option
+    opts = json.dumps({"endpoint_url": moto_s3.endpoint})
     assert main(["run", str(capture), "--out", str(out), "--store", url, "--store-options", opts, *SMALL]) == 0
-    again = {u.name: u.status for u in runlog.load(out).units}
+    again = {u.name: u.status for u in runlog.load(out).units}  # only the altered unit is computed again
     assert again.pop(victim.name) == "executed" and set(again.values()) == {"reused"}
     assert ArtifactStore(url).is_valid(victim.kind, victim.key) and _outputs(out) == first
+
+
+def test_a_missing_bucket_stops_the_run_with_one_line(captures, s3_bucket, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["run", str(captures(1)[0]), "--out", str(out), "--store", "s3://no-such-bucket-here/x", *SMALL]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("rigor: error: artifact store s3://no-such-bucket-here/x") and "create the bucket" in err
+    assert "\n" not in err and not (out / "run.json").exists()
 
 
 def _worker(captures: list[Path], root: Path, url: str, env: dict) -> subprocess.Popen:
     """One worker: the batch's sequences one after the other, each a `rigor run` on the shared store."""
     runs = [[sys.executable, "-m", "rigor", "run", str(c), "--out", str(root / c.name), "--store", url, *SMALL]
             for c in captures]
-    script = " && ".join(" ".join(f"'{a}'" for a in cmd) for cmd in runs)
+    script = " && ".join(shlex.join(cmd) for cmd in runs)
     return subprocess.Popen(["sh", "-c", script], env=env, cwd=REPO, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
 
