@@ -16,6 +16,7 @@ caller falls back (and says so).
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import uuid
 from typing import Any
@@ -111,12 +112,12 @@ def conditional_writes(fs: Any, probe_dir: str, url: str) -> S3Conditional | Non
     try:
         failed = _probe(cas, path)
     except OSError as exc:
-        failed = f"error: {exc}"
+        if getattr(exc.__cause__, "response", None) is None:
+            raise  # no answer from the server (network, endpoint): not a verdict on its conditional writes
+        failed = f"the server refused a conditional request ({exc})"
     finally:
-        try:
+        with contextlib.suppress(Exception):  # best effort: a leftover probe object is a few bytes
             fs.rm_file(path)
-        except OSError:
-            pass
     if failed:
         log.warning("store %s: the server does not honour conditional writes (probe: %s): locks fall back to "
                     "write-wait-read leases, so two workers may both compute one unit (the result stays "

@@ -35,6 +35,7 @@ log = logging.getLogger(__name__)
 
 STORE_OPTIONS_ENV = "RIGOR_STORE_OPTIONS"
 BUCKET_PROTOCOLS = {"s3", "s3a", "gs", "gcs", "az", "abfs", "abfss"}  # the first path part is a bucket
+_PROBE_LOCK = threading.Lock()
 
 
 def parse_store_options(text: str, source: str = STORE_OPTIONS_ENV) -> dict[str, Any]:
@@ -78,11 +79,10 @@ class StoreFS:
         self.is_local = isinstance(self.fs, LocalFileSystem)
         self.root = str(Path(root).resolve()) if self.is_local else root.rstrip("/")
         self._cas: S3Conditional | None | bool = False  # False: not probed yet
-        self._cas_lock = threading.Lock()
 
     def conditional(self) -> S3Conditional | None:
         """The store's conditional writes (probed once, rigor.io.store_cas), None when it has none."""
-        with self._cas_lock:
+        with _PROBE_LOCK:  # module-wide: a StoreFS stays picklable, and probes are rare
             if self._cas is False:
                 self._cas = None if self.is_local else conditional_writes(self.fs, self.join(".locks"),
                                                                           self.url(self.root))
