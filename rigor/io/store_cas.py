@@ -26,6 +26,21 @@ log = logging.getLogger(__name__)
 LOST_CODES = ("PreconditionFailed", "ConditionalRequestConflict")  # the condition did not hold / in flight
 
 
+_LOST = object()
+
+
+def _unless_lost(call, absent: type[OSError]) -> Any:
+    """``call()``'s result, or ``_LOST`` when its condition did not hold (``absent``, or a lost-condition code)."""
+    try:
+        return call()
+    except absent:
+        return _LOST
+    except OSError as exc:
+        if _lost(exc):
+            return _LOST
+        raise
+
+
 class S3Conditional:
     """Compare-and-swap on single objects of an s3fs filesystem; paths are ``bucket/key`` as s3fs uses them."""
 
@@ -34,27 +49,13 @@ class S3Conditional:
 
     def create(self, path: str, data: bytes) -> str | None:
         """Write ``data`` to ``path`` only if no object is there: the new ETag, or None when one exists."""
-        try:
-            out = self.fs.pipe_file(path, data, mode="create")
-        except FileExistsError:
-            return None
-        except OSError as exc:
-            if _lost(exc):
-                return None
-            raise
-        return _etag(out)
+        out = _unless_lost(lambda: self.fs.pipe_file(path, data, mode="create"), FileExistsError)
+        return None if out is _LOST else _etag(out)
 
     def replace(self, path: str, data: bytes, etag: str) -> str | None:
         """Overwrite ``path`` only while it still has ``etag``: the new ETag, or None (changed or gone)."""
-        try:
-            out = self.fs.pipe_file(path, data, IfMatch=etag)
-        except FileNotFoundError:
-            return None
-        except OSError as exc:
-            if _lost(exc):
-                return None
-            raise
-        return _etag(out)
+        out = _unless_lost(lambda: self.fs.pipe_file(path, data, IfMatch=etag), FileNotFoundError)
+        return None if out is _LOST else _etag(out)
 
     def delete(self, path: str, etag: str) -> bool:
         """Delete ``path`` only while it still has ``etag``; False when it changed or is gone."""

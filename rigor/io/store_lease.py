@@ -49,6 +49,22 @@ def _timeout(url: str, timeout_s: float, ttl_s: float) -> LockTimeoutError:
 
 
 @contextlib.contextmanager
+def _heartbeat(renew, args: tuple, release) -> Iterator[None]:
+    """Run ``renew(*args, stop)`` in a daemon thread while the body runs; then stop it and ``release()``
+    (its errors ignored: an unreleased lease expires by itself)."""
+    stop = threading.Event()
+    beat = threading.Thread(target=renew, args=(*args, stop), daemon=True)
+    beat.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        beat.join(timeout=5)
+        with contextlib.suppress(Exception):
+            release()
+
+
+@contextlib.contextmanager
 def cas_lease(cas: S3Conditional, url: str, path: str, timeout_s: float, ttl_s: float) -> Iterator[dict]:
     """Hold the lease object ``path`` through conditional writes (module docstring); ``url`` names it."""
     owner = owner_record()
@@ -58,16 +74,9 @@ def cas_lease(cas: S3Conditional, url: str, path: str, timeout_s: float, ttl_s: 
             raise _timeout(url, timeout_s, ttl_s)
         time.sleep(wait)
         wait = min(MAX_POLL_S, 2 * wait)
-    held, stop = [etag], threading.Event()
-    beat = threading.Thread(target=_renew_cas, args=(cas, url, path, owner, ttl_s, held, stop), daemon=True)
-    beat.start()
-    try:
+    held = [etag]
+    with _heartbeat(_renew_cas, (cas, url, path, owner, ttl_s, held), lambda: cas.delete(path, held[0])):
         yield owner
-    finally:
-        stop.set()
-        beat.join(timeout=5)
-        with contextlib.suppress(Exception):
-            cas.delete(path, held[0])
 
 
 def _try_cas(cas: S3Conditional, path: str, owner: dict, ttl_s: float) -> str | None:
@@ -115,17 +124,12 @@ def settle_lease(fs: StoreFS, path: str, timeout_s: float, ttl_s: float) -> Iter
         if time.monotonic() > deadline:
             raise _timeout(fs.url(path), timeout_s, ttl_s)
         time.sleep(max(POLL_S, min(MAX_POLL_S, ttl_s / 10)))
-    stop = threading.Event()
-    beat = threading.Thread(target=_renew_settle, args=(fs, path, owner, ttl_s, stop), daemon=True)
-    beat.start()
-    try:
+    def release():
+        if _read_lease(fs, path).get("token") == owner["token"]:
+            fs.remove(path)
+
+    with _heartbeat(_renew_settle, (fs, path, owner, ttl_s), release):
         yield owner
-    finally:
-        stop.set()
-        beat.join(timeout=5)
-        with contextlib.suppress(Exception):
-            if _read_lease(fs, path).get("token") == owner["token"]:
-                fs.remove(path)
 
 
 def _read_lease(fs: StoreFS, path: str) -> dict:
