@@ -227,6 +227,10 @@ class ScaleConfig(Section):
     min_inlier_fraction: float = Field(0.3, ge=0, le=1, description="and this fraction of the fitted candidates")
     min_blocks: int = Field(1, ge=1, description="blocks that must find a floor, else an error")
     seed: int = Field(11, description="base seed of the per-block RANSAC")
+    normalise_predictions: bool = Field(
+        True, description="scale every prediction (blocks and joint loop predictions) by its own floor before the "
+        "stages after the predictor (their thresholds are metres for a metric predictor; a non-metric block may "
+        "be 4x off); a prediction without a floor stays as predicted")
     block_sigma_log: float = Field(
         0.05, ge=0, description="> 0: each block's own floor gives its log-scale a prior with this sigma in the "
         "pose graph (a drifting chain scale is corrected block by block); 0: one factor for the whole walk "

@@ -11,7 +11,11 @@ camera that sees it; wall bases lie higher). The block's camera height ``h_k`` i
 owned view centres above its plane (block units). Fewer than ``min_blocks`` floors is a
 :class:`FloorNotFoundError`.
 
-Two ways to use them (``block_sigma_log``):
+With ``normalise_predictions`` every prediction (each block's, each joint loop prediction) is first scaled
+by its own floor, measured the same way on its predicted poses (:func:`scaled_prediction`), so the stages after
+the predictor, whose thresholds are metres for a metric predictor, see metric-sized blocks.
+
+Two ways to use the floors of the repaired blocks (``block_sigma_log``):
 
 - > 0 (default): every block's log-scale gets a prior at ``log(camera_height_m / h_k)`` in the pose graph
   (:func:`floor_priors`, rigor.method.graph_priors), so a chain whose scale drifts is corrected block by block;
@@ -21,11 +25,13 @@ Two ways to use them (``block_sigma_log``):
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from rigor.config.stages import ScaleConfig
+from rigor.core.prediction import BlockPrediction
 from rigor.core.records import JsonRecord
 from rigor.errors import RigorError
 from rigor.geometry.sim3 import Sim3
@@ -151,6 +157,15 @@ def floor_scale(floors: list[BlockFloor], cfg: ScaleConfig, scales: list[float] 
     h = _heights(floors, cfg, scales)
     height = float(np.median(h[np.isfinite(h)]))
     return FloorScale(float(cfg.camera_height_m) / height, float(cfg.camera_height_m), height, tuple(floors))
+
+
+def scaled_prediction(pred: BlockPrediction, factor: float) -> BlockPrediction:
+    """``pred`` with its geometry in units ``factor`` times larger (depth and camera translations; intrinsics,
+    confidence and colours as they were); ``info["floor_factor"]`` records it."""
+    T = pred.T_block_cam.copy()
+    T[:, :3, 3] *= factor
+    return dataclasses.replace(pred, depth=(pred.depth * np.float32(factor)).astype(np.float32), T_block_cam=T,
+                               info={**pred.info, "floor_factor": float(factor)})
 
 
 def scaled(G: list[Sim3], s: float) -> list[Sim3]:

@@ -18,7 +18,7 @@ from rigor.pipeline.schedule import DEVICE_SLOTS, Launch, Scheduler, thread_laun
 from rigor.pipeline.units_back import align_edge, fuse, graph, repair
 from rigor.pipeline.units_eval import evaluate_against_capture
 from rigor.pipeline.units_front import blocks_of, chunks_of_views, n_chunks, predict_block, render_chunk
-from rigor.pipeline.units_scale import floors, scale
+from rigor.pipeline.units_scale import floors, normalise, scale
 from rigor.pipeline.units_loops import describe_chunk, jobs_from, joint_predict, retrieve, verify
 from rigor.pipeline.units_plan import localize
 
@@ -49,7 +49,7 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None, plan=None) -> dict
 
 
 def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
-    """The recipe: render, [describe], predict, align, repair, [retrieve, joint, verify], [floors], graph,
+    """The recipe: render, [describe], predict, [normalise], align, repair, [retrieve, joint, verify], [floors], graph,
     [scale], fuse, [localize, graph with plan factors, fuse], then export from the typed results and evaluate
     (report.html rewritten with the metrics)."""
     blocks, run = blocks_of(ctx), sched.submit
@@ -58,12 +58,16 @@ def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
         return {c: renders[c] for c in chunks_of_views(view_ids)}
 
     loops = ctx.cfg.retrieval.mode != "none"
+    normalised = ctx.cfg.scale.camera_height_m is not None and ctx.cfg.scale.normalise_predictions
     renders = [run("render", partial(render_chunk, ctx), c) for c in range(n_chunks(ctx))]
     sched.barrier()
     # descriptors first: retrieval, hence the joint predictions, can then start while blocks are predicted
     descs = [run("describe", partial(describe_chunk, ctx), c, r) for c, r in enumerate(renders)] if loops else []
     sched.barrier()
     preds = [run("predict", partial(predict_block, ctx), b, chunks(b.view_ids)) for b in blocks]
+    if normalised:  # each prediction scaled by its own floor before every later stage
+        preds = [run("normalise", partial(normalise, ctx), p, f"block-{b.index:04d}", after=p)
+                 for b, p in zip(blocks, preds)]
     sched.barrier()
     aligns = [run("align", partial(align_edge, ctx), blocks, k, [preds[k - 1], preds[k]]) for k in range(1, len(blocks))]
     sched.barrier()
@@ -78,6 +82,8 @@ def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
         later = [preds[max(j.block_a.index, j.block_b.index)] for j in jobs]
         joints = [run("joint", partial(joint_predict, ctx), j, chunks(list(range(*j.range_a)) + list(range(*j.range_b))),
                       after=p) for j, p in zip(jobs, later)]
+        if normalised:
+            joints = [run("normalise", partial(normalise, ctx), r, f"joint-{n:04d}", after=r) for n, r in enumerate(joints)]
         sched.barrier()
         verifies = [run("verify", partial(verify, ctx), j, r, {i: preds[i] for i in (j.block_a.index, j.block_b.index)},
                         after=p) for j, r, p in zip(jobs, joints, later)]

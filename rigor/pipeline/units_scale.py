@@ -1,5 +1,7 @@
 """The floor units of ``scale.camera_height_m`` (``scale`` stage, rigor/method/scale.py).
 
+- ``normalise`` (after each predict and joint unit, ``scale.normalise_predictions``): the prediction scaled by
+  its own floor, so every later stage sees metric-sized blocks;
 - ``floors`` (before the graph): each block's floor in its own frame, from its prediction and repaired
   poses. With ``scale.block_sigma_log`` > 0 the graph unit reads them as per-block log-scale priors
   (:func:`read_floor_priors`), in every graph solve (the plan-factor rounds too).
@@ -22,7 +24,8 @@ from rigor.geometry.sim3 import Sim3
 from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.graph_priors import ScalePriors
-from rigor.method.scale import BlockFloor, block_floor, floor_priors, floor_scale, scaled
+from rigor.method.scale import BlockFloor, block_floor, floor_priors, floor_scale, scaled, scaled_prediction
+from rigor.pipeline.arrays import prediction_to_arrays
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.payloads import PoseGraph
 from rigor.pipeline.stage_keys import stage_config, unit_key
@@ -48,6 +51,27 @@ def block_samples(pred, T_block_cam: np.ndarray, owned: range, G: Sim3, stride: 
         pts.append(G.apply(X[ok]))
         cen.append(np.broadcast_to(G.apply(T_block_cam[v, :3, 3]), (int(ok.sum()), 3)))
     return np.concatenate(pts), np.concatenate(cen)
+
+
+def normalise(ctx: RunContext, pred_ref: ArtifactRef, name: str) -> ArtifactRef:
+    """Normalise unit (``scale.normalise_predictions``): a predict or joint unit's prediction scaled by its
+    own floor (all its views, its predicted poses) to the camera height; ``pred_ref`` itself when off or
+    unset. Its arrays are a prediction like the predict unit's (read with ``load_prediction``)."""
+    cfg = stage_config(ctx.cfg, scale_stage)
+    if cfg.camera_height_m is None or not cfg.normalise_predictions:
+        return pred_ref
+    key = unit_key("normalise", scale_stage, ctx.cfg, None, [pred_ref.key])
+
+    def compute():
+        p = load_prediction(ctx, pred_ref)
+        views = range(p.n_views)
+        X, c = block_samples(p, p.T_block_cam, views, Sim3.identity(), cfg.stride_px)
+        f = block_floor(0, X, c, p.T_block_cam[:, :3, 3], cfg)
+        factor = float(cfg.camera_height_m) / f.height if np.isfinite(f.height) and f.height > 0 else 1.0
+        arrays, attrs = prediction_to_arrays(scaled_prediction(p, factor))
+        return arrays, attrs, {"factor": factor, "floor_found": bool(np.isfinite(f.height))}
+
+    return ctx.unit(f"normalise/{name}", "scale", "prediction", key, compute)
 
 
 def floors(ctx: RunContext, blocks: list[Block], pred_refs: list[ArtifactRef],

@@ -1,6 +1,7 @@
-"""--camera-height-m: a non-metric predictor's walk gets its metric scale from the floor: each block's floor
-gives its log-scale a prior in the pose graph (default), or one factor after the graph
-(``scale.block_sigma_log=0``); unset, neither the floors nor the scale unit runs."""
+"""--camera-height-m: a non-metric predictor's walk gets its metric scale from the floor: every prediction is
+scaled by its own floor first (normalise units), then each repaired block's floor gives its log-scale a prior
+in the pose graph (default); or, the first cut, one factor after the graph (``scale.block_sigma_log=0``,
+``scale.normalise_predictions=false``); unset, none of these units runs."""
 import json
 
 import numpy as np
@@ -32,17 +33,23 @@ def test_floor_priors_scale_a_nonmetric_walk_like_a_metric_one(small_capture, tm
     scaled, units_h = _run(small_capture, tmp_path / "height", *NONMETRIC)
     assert units_h["floors"]["status"] == "executed" and "scale" not in units_h
     assert units_h["graph"]["key"] != units["graph"]["key"]             # the floors are graph inputs
+    assert not any(n.startswith("normalise") for n in units)
     store = ArtifactStore(str(tmp_path / "height" / "artifacts"))
+    norm = [store.get("prediction", u["key"]).summary for n, u in units_h.items() if n.startswith("normalise/")]
+    assert len(norm) == sum(n.startswith("predict/") or n.startswith("joint/") for n in units_h)
+    assert max(abs(np.log(s["factor"])) for s in norm) > 0.2            # the predictions' own scale was arbitrary
     floors = store.get("floors", units_h["floors"]["key"]).summary
     assert floors["blocks_with_floor"] >= 2
-    assert abs(np.log(1.6 / floors["median_height"])) > 0.2             # the blocks' own scale was arbitrary
+    assert abs(np.log(1.6 / floors["median_height"])) < 0.05            # normalised: about metric already
     assert abs(scaled["scale"] - 1.0) < 0.05                             # GT = scale x estimate (Sim(3) fit)
     assert scaled["ate_rmse_m"] <= 1.05 * metric["ate_rmse_m"]
 
 
 def test_one_factor_after_the_graph_with_block_sigma_zero(small_capture, tmp_path, metric_run):
     metric, _ = metric_run
-    scaled, units_h = _run(small_capture, tmp_path / "height0", *NONMETRIC, "--set", "scale.block_sigma_log=0")
+    scaled, units_h = _run(small_capture, tmp_path / "height0", *NONMETRIC, "--set", "scale.block_sigma_log=0",
+                           "--set", "scale.normalise_predictions=false")
+    assert not any(n.startswith("normalise") for n in units_h)
     assert units_h["floors"]["status"] == "executed" and units_h["scale"]["status"] == "executed"
     store = ArtifactStore(str(tmp_path / "height0" / "artifacts"))
     factor = store.get("graph", units_h["scale"]["key"]).summary["scale"]
