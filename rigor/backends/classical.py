@@ -19,6 +19,8 @@ measured values); no further monotone calibration was needed.
 """
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -92,12 +94,16 @@ def _coarse(grid: int) -> int:
     return max(1, grid // 2)
 
 
-def _bin_base(N: int, S: int, grid: int, bins: int) -> np.ndarray:
-    """(N, S, S) int64 ``image * grid²·bins + cell * bins``: the first bin of each pixel's cell in a batched
-    bincount, with cell of pixel (row r, col c) = (r*grid//S, c*grid//S) as ``r_cell * grid + c_cell``."""
+@functools.lru_cache(maxsize=8)
+def _bin_base(N: int, S: int, grid: int, bins: int, parts: int = 1) -> np.ndarray:
+    """(N, S, S) int64 ``image * parts·grid²·bins + cell * bins``: the first bin of each pixel's cell in a
+    batched bincount, with cell of pixel (row r, col c) = (r*grid//S, c*grid//S) as ``r_cell * grid +
+    c_cell`` (``parts`` histograms per image side by side). Cached per batch shape (read-only)."""
     cells = np.arange(S) * grid // S
     cell = (cells[:, None] * grid + cells[None, :]).astype(np.int64) * bins
-    return cell[None] + (np.arange(N, dtype=np.int64) * (grid * grid * bins))[:, None, None]
+    base = cell[None] + (np.arange(N, dtype=np.int64) * (parts * grid * grid * bins))[:, None, None]
+    base.setflags(write=False)
+    return base
 
 
 def _batch_bincount(base: np.ndarray, index: np.ndarray, weights: np.ndarray | None, n: int) -> np.ndarray:
@@ -114,8 +120,9 @@ def _soft_bins(lo: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray]:
     lo_i = lo.astype(np.int64)
     if lo_i.size and (lo_i.min() < -1 or lo_i.max() > bins - 1):
         return lo_i % bins, (lo_i + 1) % bins
-    b0 = lo_i + bins * (lo_i < 0)
-    b1 = lo_i + 1
+    b0 = lo_i
+    b0 += bins * (lo_i < 0)
+    b1 = b0 + 1  # = mod(lo + 1, bins): lo = -1 and lo = bins - 1 both give b0 = bins - 1, b1 = 0
     b1 -= bins * (b1 == bins)
     return b0, b1
 
@@ -125,14 +132,14 @@ def orientation_grids(mag: np.ndarray, ang: np.ndarray, grids: tuple[int, ...], 
     (N, grid*grid*bins) float64 each.
 
     ``mag``, ``ang`` (N, S, S); ``ang`` in [0, π). Cell of pixel (row r, col c) = (r*grid//S, c*grid//S).
-    The soft-binning is computed once for all grid sizes.
+    The soft-binning and the weights (as float64, what bincount sums) are computed once for all grid sizes.
     """
     N, S = mag.shape[:2]
     pos = ang / np.pi * bins - 0.5
     lo = np.floor(pos)
     frac = pos - lo
     b0, b1 = _soft_bins(lo, bins)
-    w0, w1 = mag * (1 - frac), mag * frac
+    w0, w1 = (mag * (1 - frac)).astype(np.float64), (mag * frac).astype(np.float64)
     out = []
     for grid in grids:
         base = _bin_base(N, S, grid, bins)
@@ -150,15 +157,23 @@ def orientation_grid(mag: np.ndarray, ang: np.ndarray, grid: int, bins: int) -> 
 
 def colour_grids(im: np.ndarray, grid: int, bins: int) -> np.ndarray:
     """Per-cell histograms of three colour channels (normalised r, g, and brightness) of (N, S, S, 3)
-    float images: (N, grid²·3·bins) float64."""
+    float images: (N, grid²·3·bins) float64. Counts, so one bincount over the three channels' keys gives
+    exactly the per-channel bincounts."""
     N, S = im.shape[:2]
     total = (im[..., 0] + im[..., 1]) + im[..., 2] + 1e-3  # = im.sum(axis=-1) + 1e-3 (same order)
-    chans = [np.clip(im[..., 0] / total * 1.5, 0, 0.999), np.clip(im[..., 1] / total * 1.5, 0, 0.999),
-             total / 3.0]  # chromaticity (r, g) lives mostly in [0, 2/3]
-    base = _bin_base(N, S, grid, bins)
     n = grid * grid * bins
-    out = [_batch_bincount(base, np.clip((c * bins).astype(np.int64), 0, bins - 1), None, n) for c in chans]
-    return np.concatenate(out, axis=1).astype(np.float64)
+    base = _bin_base(N, S, grid, bins, parts=3)
+    keys = np.empty((3,) + base.shape, dtype=np.int64)
+    for c in range(2):  # chromaticity (r, g) lives mostly in [0, 2/3]; clipped below 1, so bin <= bins - 1
+        x = np.clip(im[..., c] / total * 1.5, 0, 0.999)
+        x *= bins
+        np.add(base, x.astype(np.int8), out=keys[c])
+    b = (total / 3.0 * bins).astype(np.int8)
+    np.add(base, np.clip(b, 0, bins - 1, out=b), out=keys[2])
+    for c in range(1, 3):
+        keys[c] += c * n
+    # keys[c] = image * 3n + c * n + cell * bins + bin: the per-channel histograms side by side
+    return np.bincount(keys.reshape(-1), minlength=N * 3 * n).reshape(N, 3 * n).astype(np.float64)
 
 
 def colour_grid(im: np.ndarray, grid: int, bins: int) -> np.ndarray:

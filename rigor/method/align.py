@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from rigor.config.stages import AlignConfig
-from rigor.core.numerics import nth_true, unravel_3d
+from rigor.core.numerics import unravel_3d
 from rigor.core.prediction import BlockPrediction
 from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import proj_so3
@@ -31,24 +31,31 @@ log = logging.getLogger(__name__)
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here.
-VERSION = "2"
+VERSION = "3"  # 3: evenly spaced sample examined first (EXAMINE_FACTOR)
 CONFIG_SECTIONS = ("align",)
 
-MEDIAN_SAMPLES = 1 << 18  # evenly spaced confidences used for the threshold's medians
+# Pixels examined per returned correspondence (with align.max_points > 0): the evenly spaced sample of
+# whole rows is taken before the validity test, so the test, the medians and the selection see ~131 k
+# pixels, not the shared views' 2.7 M (at 504x336); 2x leaves max_points used pixels unless over half of
+# the examined ones are invalid.
+EXAMINE_FACTOR = 2
 MIN_POSE_SPREAD = 1e-9  # camera centres closer than this (block units) carry no scale information
 
 
 def block_correspondences(pred_prev: BlockPrediction, prev: Block, pred_next: BlockPrediction,
                           nxt: Block, cfg: AlignConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pixel correspondences of the shared views (the authors' code).
+    """Pixel correspondences of the shared views (the authors' code, subsampled first).
 
     Returns ``src`` (M, 3) float64 points in the next block's frame, ``dst`` (M, 3) the same pixels in the
-    previous block's frame, ``w`` (M,) = sqrt(conf_prev conf_next). A pixel is used iff both confidences
-    exceed ``cfg.conf_ratio x min(median conf_prev, median conf_next)`` (medians over the shared views'
-    finite confidences), both depths are finite and positive and both points finite. With
-    ``cfg.max_points > 0`` an evenly spaced subset (in view-major, row-major order) of at most that many
-    used pixels is returned. Each side is back-projected with its own K and T_block_cam. Raises
-    :class:`AlignmentError` when the blocks share no view or their shared maps differ in size.
+    previous block's frame, ``w`` (M,) = sqrt(conf_prev conf_next). With ``cfg.max_points > 0`` only
+    evenly spaced whole image rows of the shared views (view-major order), ``EXAMINE_FACTOR x
+    cfg.max_points`` pixels rounded up to whole rows (all rows when there are fewer), are examined; rows,
+    not scattered pixels, so the sample reads ~1/20 of the maps' memory. A sampled pixel is used iff both
+    confidences exceed ``cfg.conf_ratio x min(median conf_prev, median conf_next)`` (medians over the
+    sample's finite confidences), both depths are finite and positive and both points finite; of the used
+    ones an evenly spaced subset of at most ``cfg.max_points`` is returned, in pixel order. Each side is
+    back-projected with its own K and T_block_cam. Raises :class:`AlignmentError` when the blocks share no
+    view or their shared maps differ in size.
     """
     shared = shared_views(prev, nxt)
     if len(shared) == 0:
@@ -61,36 +68,30 @@ def block_correspondences(pred_prev: BlockPrediction, prev: Block, pred_next: Bl
     d1, d2 = pred_prev.depth[ip], pred_next.depth[jn]
     if c1.shape != c2.shape or d1.shape != c1.shape or d2.shape != c2.shape:
         raise AlignmentError(f"shared views differ in size: {d1.shape} vs {d2.shape}")
-    thr = cfg.conf_ratio * min(_median_conf(c1), _median_conf(c2))
-    mask = _used_mask(c1, c2, d1, d2, thr)
-    n_used = int(np.count_nonzero(mask))
-    if 0 < cfg.max_points < n_used:  # = flatnonzero(mask)[ranks], without listing every used pixel
-        flat = nth_true(mask, (np.arange(cfg.max_points, dtype=np.int64) * n_used) // cfg.max_points)
+    n_rows, width = c1.shape[0] * c1.shape[1], c1.shape[2]
+    n_examine = -(-EXAMINE_FACTOR * cfg.max_points // width)  # rows, rounded up
+    if 0 < n_examine < n_rows:  # evenly spaced whole rows: ~20x fewer pixels (and memory) than the views
+        rows = _even_index(n_rows, n_examine)
+        c1s, c2s, d1s, d2s = (a.reshape(n_rows, width)[rows].reshape(-1) for a in (c1, c2, d1, d2))
+        pix = _row_pixels(n_rows, width, n_examine)
     else:
-        flat = np.flatnonzero(mask)
-    v, r, c = unravel_3d(flat, mask.shape)
-    src = _backproject_pixels(d2.reshape(-1)[flat], v, r, c, pred_next.K[jn], pred_next.T_block_cam[jn])
-    dst = _backproject_pixels(d1.reshape(-1)[flat], v, r, c, pred_prev.K[ip], pred_prev.T_block_cam[ip])
-    w = np.sqrt(c1.reshape(-1)[flat].astype(np.float64) * c2.reshape(-1)[flat].astype(np.float64))
+        pix = None
+        c1s, c2s, d1s, d2s = (a.reshape(-1) for a in (c1, c2, d1, d2))
+    thr = cfg.conf_ratio * min(_median_conf(c1s), _median_conf(c2s))
+    with np.errstate(invalid="ignore"):
+        mask = (c1s > thr) & (c2s > thr) & (d1s > 0) & (d2s > 0) & (d1s < np.inf) & (d2s < np.inf)
+    used = np.flatnonzero(mask)
+    if 0 < cfg.max_points < len(used):
+        used = used[_even_index(len(used), cfg.max_points)]
+    flat = used if pix is None else pix[used]
+    v, r, c = unravel_3d(flat, c1.shape)
+    src = _backproject_pixels(d2s[used], v, r, c, pred_next.K[jn], pred_next.T_block_cam[jn])
+    dst = _backproject_pixels(d1s[used], v, r, c, pred_prev.K[ip], pred_prev.T_block_cam[ip])
+    w = np.sqrt(c1s[used].astype(np.float64) * c2s[used].astype(np.float64))
     good = np.isfinite(src).all(axis=0) & np.isfinite(dst).all(axis=0) & np.isfinite(w)
     if not good.all():
         src, dst, w = src[:, good], dst[:, good], w[good]
     return np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T), w  # (M, 3) rows, as documented
-
-
-def _used_mask(c1: np.ndarray, c2: np.ndarray, d1: np.ndarray, d2: np.ndarray, thr: float) -> np.ndarray:
-    """(V, h, w) bool ``c1 > thr & c2 > thr & 0 < d1 < inf & 0 < d2 < inf``, built view by view into
-    preallocated buffers (cache-sized temporaries; the same comparisons as the one-line expression)."""
-    mask = np.empty(c1.shape, dtype=bool)
-    tmp = np.empty(c1.shape[1:], dtype=bool)
-    with np.errstate(invalid="ignore"):
-        for k in range(len(c1)):
-            m = mask[k]
-            np.greater(c1[k], thr, out=m)
-            for arr, op, val in ((c2, np.greater, thr), (d1, np.greater, 0), (d2, np.greater, 0),
-                                 (d1, np.less, np.inf), (d2, np.less, np.inf)):
-                m &= op(arr[k], val, out=tmp)
-    return mask
 
 
 @functools.lru_cache(maxsize=16)
@@ -101,15 +102,18 @@ def _even_index(size: int, n: int) -> np.ndarray:
     return idx
 
 
+@functools.lru_cache(maxsize=16)
+def _row_pixels(n_rows: int, width: int, n: int) -> np.ndarray:
+    """Flat pixel indices (n * width,) of the rows ``_even_index(n_rows, n)`` of (n_rows, width) maps."""
+    pix = (_even_index(n_rows, n)[:, None] * width + np.arange(width)).reshape(-1)
+    pix.setflags(write=False)
+    return pix
+
+
 def _median_conf(conf: np.ndarray) -> float:
-    """Median of the finite confidences; above MEDIAN_SAMPLES values, of an evenly spaced subset (the
-    median only scales a loose floor, and the exact one costs a partition of ~2.7 M values)."""
-    flat = conf.ravel()
-    if flat.size > MEDIAN_SAMPLES:
-        flat = flat[_even_index(flat.size, MEDIAN_SAMPLES)]
-    finite = np.isfinite(flat)
-    if not finite.all():
-        flat = flat[finite]
+    """Median of the finite values of the sampled confidences ``conf`` (1-D)."""
+    finite = np.isfinite(conf)
+    flat = conf if finite.all() else conf[finite]
     if flat.size == 0:
         raise AlignmentError("shared views have no finite confidence")
     return float(np.median(flat))

@@ -97,8 +97,17 @@ def test_confidence_threshold_and_subsample():
     src_all, _, _ = block_correspondences(p, prev, q, nxt, AlignConfig(max_points=0))
     src_sub, _, _ = block_correspondences(p, prev, q, nxt, AlignConfig(max_points=1000))
     assert len(src_sub) == 1000
-    idx = (np.arange(1000) * len(src_all)) // 1000  # evenly spaced, deterministic
-    np.testing.assert_array_equal(src_sub, src_all[idx])
+    n_rows = -(-2000 // W)  # the examined sample: evenly spaced whole rows, deterministic
+    rows = (np.arange(n_rows) * 16 * H) // n_rows
+    idx = (rows[:, None] * W + np.arange(W)).ravel()
+    np.testing.assert_array_equal(src_sub, src_all[idx[(np.arange(1000) * len(idx)) // 1000]])
+    # With a third of every view invalid, 2/3 of the ~2000 examined pixels are used, thinned to 1000.
+    conf[:16, :, W // 3:] = q.conf[:16, :, W // 3:]
+    src_part, _, _ = block_correspondences(p, prev, _replace(q, conf=conf), nxt, AlignConfig(max_points=1000))
+    assert len(src_part) == 1000
+    full, _, _ = block_correspondences(p, prev, _replace(q, conf=conf), nxt, AlignConfig(max_points=0))
+    assert len(full) == 16 * H * (W - W // 3)
+    assert all(np.isin(src_part[:, i], full[:, i]).all() for i in range(3))  # only used pixels
 
 
 def test_irls_resists_gross_outliers():
@@ -228,3 +237,4 @@ def test_irls_keeps_its_last_improving_refit():
     assert abs(S1.s / S_TRUE.s - 1) < abs(S0.s / S_TRUE.s - 1)
     exact = irls_sim3(src[300:], S_TRUE.apply(src[300:]), w[300:], AlignConfig(max_iters=50))
     assert exact.iterations < 50 and exact.mean_error_m < 1e-9  # stops early on converged data
+

@@ -10,7 +10,7 @@ from rigor.geometry.sim3 import Sim3
 from rigor.geometry.so3 import rot_z
 from rigor.method.blocks import make_blocks
 from rigor.method.fuse.cleanup import occupancy_cleanup, occupancy_cleanup_with_stats
-from rigor.method.fuse.fusion import StreamingFusion, fusion_threshold, owned_local, owner_points
+from rigor.method.fuse.fusion import StreamingFusion, fusion_threshold, owned_local, owner_points, sample_eligible
 
 H, W = 6, 8
 
@@ -76,6 +76,30 @@ def test_sampling_is_deterministic_and_seed_dependent():
     assert not np.array_equal(a, run(FusionConfig(sample_ratio=0.3, seed=1), 5))
     n_elig = int(((conf >= fusion_threshold(conf, cfg)) & (conf > cfg.min_conf)).sum())
     assert len(a) == round(0.3 * n_elig)
+
+
+@pytest.mark.parametrize("n_keep", [0, 1, 40, 150, 600])  # draws up to 25 % of the eligible, then a permutation
+def test_sample_eligible_is_a_uniform_subset_of_the_eligible_pixels(n_keep):
+    rng = np.random.default_rng(4)
+    mask = rng.random((3, 20, 30)) < 0.6
+    n = int(mask.sum())
+    hits = np.zeros(mask.size)
+    for seed in range(300):
+        pick = sample_eligible(mask, n_keep, np.random.default_rng(seed))
+        assert len(pick) == n_keep and np.all(np.diff(pick) > 0)  # exact count, distinct, sorted
+        assert mask.reshape(-1)[pick].all()
+        hits[pick] += 1
+    np.testing.assert_array_equal(sample_eligible(mask, n_keep, np.random.default_rng(9)),
+                                  sample_eligible(mask, n_keep, np.random.default_rng(9)))
+    if n_keep:  # every eligible pixel about equally often: 300 k / n expected, binomial spread
+        p = n_keep / n
+        expected, sd = 300 * p, np.sqrt(300 * p * (1 - p))
+        assert np.all(hits[~mask.reshape(-1)] == 0)
+        assert abs(hits[mask.reshape(-1)].mean() - expected) < 1e-9
+        assert np.abs(hits[mask.reshape(-1)] - expected).max() < 5 * sd + 1
+        assert hits[mask.reshape(-1)].std() < 1.3 * sd
+    with pytest.raises(ValueError):
+        sample_eligible(mask, n + 1, rng)
 
 
 def test_cleanup_keeps_dense_cluster_and_removes_isolated_points():

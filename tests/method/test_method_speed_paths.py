@@ -7,7 +7,7 @@ import numpy as np
 from rigor.config.stages import FusionConfig
 from rigor.geometry.sim3 import Sim3
 from rigor.method.fuse.cleanup import _OFFSETS, dense_table, occupied_voxels, voxel_grid, voxel_keys
-from rigor.method.fuse.fusion import block_rng, fusion_threshold, owner_points
+from rigor.method.fuse.fusion import block_rng, fusion_threshold, owner_points, sample_eligible
 from rigor.method.sim3_fit import _residuals, weighted_sim3
 
 
@@ -34,10 +34,8 @@ def _owner_points_reference(depth, conf, K, T, images, lo, hi, G, index, cfg):
     thr = fusion_threshold(conf, cfg)
     c, d = conf[lo:hi], depth[lo:hi]
     eligible = (c >= thr) & (c > cfg.min_conf) & np.isfinite(d) & (d > 0)
-    flat = np.flatnonzero(eligible)
-    pick = np.sort(block_rng(cfg, index).choice(len(flat), size=int(round(cfg.sample_ratio * len(flat))),
-                                                replace=False))
-    v, r, col = np.unravel_index(flat[pick], eligible.shape)
+    picked = sample_eligible(eligible, int(round(cfg.sample_ratio * eligible.sum())), block_rng(cfg, index))
+    v, r, col = np.unravel_index(picked, eligible.shape)
     v = v + lo
     Kinv = np.linalg.inv(np.asarray(K, dtype=np.float64))[v]
     pix = np.stack([col, r, np.ones_like(col)], axis=1).astype(np.float64)
@@ -60,7 +58,8 @@ def test_owner_points_match_the_einsum_formulation():
     T[:, :3, :3], T[:, :3, 3] = R, rng.normal(size=(N, 3))
     images = rng.integers(0, 255, (N, h, w, 3), dtype=np.uint8)
     G = Sim3(1.3, np.linalg.qr(rng.normal(size=(3, 3)))[0], rng.normal(size=3))
-    for cfg in (FusionConfig(sample_ratio=0.3), FusionConfig(sample_ratio=0.3, conf_threshold_coef=0.0)):
+    for cfg in (FusionConfig(sample_ratio=0.3), FusionConfig(sample_ratio=0.3, conf_threshold_coef=0.0),
+                FusionConfig(sample_ratio=0.1)):  # a permutation (> DRAW_MAX_RATIO), and draws
         pts, cols = owner_points(depth, conf, K, T, images, range(1, 5), G, 7, cfg)
         ref_pts, ref_cols = _owner_points_reference(depth, conf, K, T, images, 1, 5, G, 7, cfg)
         assert len(pts) > 50 and pts.shape == ref_pts.shape and np.array_equal(cols, ref_cols)  # same pixels

@@ -2,8 +2,9 @@
 
 Per block: the confidence threshold is ``coef x mean(conf)`` over the **whole** block (all views, masked
 zeros included), applied to the views the block owns only (each global view has exactly one owner, so no
-view is fused twice). Eligible pixels (conf >= thr, conf > min_conf, finite positive depth) are sampled
-uniformly at ``sample_ratio`` with a generator seeded by ``SeedSequence([seed, block_index])``, then
+view is fused twice). ``round(sample_ratio x n)`` of the n eligible pixels (conf >= thr, conf > min_conf,
+finite positive depth) are sampled uniformly without replacement (:func:`sample_eligible`) with a generator
+seeded by ``SeedSequence([seed, block_index])``, then
 back-projected with the block's predicted K and (repaired) poses and moved to the world by the block's
 ``G`` from the pose graph. Only sampled pixels are back-projected.
 
@@ -32,7 +33,7 @@ log = logging.getLogger(__name__)
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here.
-VERSION = "1"
+VERSION = "2"  # 2: the sampler draws pixels (sample_eligible) instead of permuting all eligible ones
 CONFIG_SECTIONS = ("fusion",)
 
 VERTEX = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
@@ -57,6 +58,37 @@ def block_rng(cfg: FusionConfig, block_index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(cfg.seed), int(block_index)]))
 
 
+DRAW_MAX_RATIO = 0.25  # above this kept fraction of the eligible pixels, a permutation is cheaper than draws
+
+
+def sample_eligible(eligible: np.ndarray, n_keep: int, rng: np.random.Generator) -> np.ndarray:
+    """Flat indices (n_keep,) int64, sorted, of ``n_keep`` distinct True pixels of ``eligible`` (any shape),
+    every such subset equally likely; raises ValueError when fewer pixels are True.
+
+    Pixels are drawn uniformly over the whole mask and the eligible ones kept (iid uniform over the
+    eligible pixels), repeated until ``n_keep`` are distinct, then the surplus is dropped at random: by
+    symmetry a uniform subset, for O(n_keep) random numbers and no index of every eligible pixel (a
+    permutation of all of them cost ~1/4 of the fusion). Above ``DRAW_MAX_RATIO`` of the eligible pixels,
+    a permutation of them (``rng.choice``) instead."""
+    flat_mask = np.ascontiguousarray(eligible).reshape(-1)
+    n_eligible = int(np.count_nonzero(flat_mask))
+    if n_keep > n_eligible:
+        raise ValueError(f"cannot sample {n_keep} of {n_eligible} eligible pixels")
+    if n_keep == 0:
+        return np.zeros(0, dtype=np.int64)
+    if n_keep > DRAW_MAX_RATIO * n_eligible:
+        return nth_true(flat_mask, np.sort(rng.choice(n_eligible, size=n_keep, replace=False)))
+    picks = np.zeros(0, dtype=np.int64)
+    while len(picks) < n_keep:
+        need = n_keep - len(picks)
+        draws = rng.integers(0, flat_mask.size, size=int(1.1 * need * flat_mask.size / n_eligible) + 64)
+        picks = np.sort(np.concatenate([picks, draws[flat_mask[draws]]]))
+        picks = picks[np.r_[True, picks[1:] != picks[:-1]]]  # distinct (np.union1d is ~30x slower here)
+    if len(picks) > n_keep:
+        picks = np.delete(picks, rng.choice(len(picks), size=len(picks) - n_keep, replace=False))
+    return picks
+
+
 def owner_points(depth: np.ndarray, conf: np.ndarray, K: np.ndarray, T_block_cam: np.ndarray,
                  images: np.ndarray, owned: range | tuple[int, int], G: Sim3, block_index: int,
                  cfg: FusionConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -74,10 +106,8 @@ def owner_points(depth: np.ndarray, conf: np.ndarray, K: np.ndarray, T_block_cam
     if not 0 <= lo <= hi <= N:
         raise RigorError(f"block {block_index}: owned views [{lo}, {hi}) outside its {N} views")
     eligible = _eligible(conf[lo:hi], depth[lo:hi], fusion_threshold(conf, cfg), cfg.min_conf)
-    n_eligible = int(np.count_nonzero(eligible))
-    n_keep = int(round(cfg.sample_ratio * n_eligible))
-    pick = np.sort(block_rng(cfg, block_index).choice(n_eligible, size=n_keep, replace=False))
-    flat = nth_true(eligible, pick)  # = flatnonzero(eligible)[pick], (view, row, column) order
+    n_keep = int(round(cfg.sample_ratio * int(np.count_nonzero(eligible))))
+    flat = sample_eligible(eligible, n_keep, block_rng(cfg, block_index))  # (view, row, column) order
     v, r, col = unravel_3d(flat, eligible.shape)
     v = v + lo
     at = flat + lo * h * w  # flat pixel index into the block's (N, h, w) maps

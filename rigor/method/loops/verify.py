@@ -33,7 +33,7 @@ from rigor.method.sim3_fit import AlignmentError, irls_sim3
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here, and the unit hands verify_loop a config with only these.
-VERSION = "4"
+VERSION = "5"  # 5: the attachment's correspondences examine an evenly spaced sample first (align 3)
 CONFIG_SECTIONS = ("verify", "align", "repair")
 
 
