@@ -115,7 +115,13 @@ def _residuals(S: Sim3, src_t: np.ndarray, dst_t: np.ndarray) -> np.ndarray:
 
 
 def _huber_energy(r: np.ndarray, wn: np.ndarray, delta: float) -> float:
-    rho = np.where(r <= delta, 0.5 * r * r, delta * (r - 0.5 * delta))
+    """``wn @ where(r <= delta, 0.5 r², delta (r - delta / 2))``, the linear branch evaluated only where it
+    applies (the same values: most residuals are inliers)."""
+    rho = 0.5 * r
+    rho *= r  # (0.5 r) r, the order of the one-line expression
+    out = np.flatnonzero(r > delta)  # NaN residuals stay NaN either way
+    if len(out):
+        rho[out] = delta * (r[out] - 0.5 * delta)
     return float(wn @ rho)
 
 
@@ -131,8 +137,10 @@ def irls_sim3(src: np.ndarray, dst: np.ndarray, w: np.ndarray, cfg: AlignConfig)
     src = np.asarray(src, dtype=np.float64)
     dst = np.asarray(dst, dtype=np.float64)
     w = np.asarray(w, dtype=np.float64)
-    S = weighted_sim3(src, dst, w, cfg.scale_estimator)
+    if src.shape != dst.shape or src.ndim != 2 or src.shape[1] != 3 or w.shape != src.shape[:1]:
+        raise AlignmentError(f"weighted_sim3 needs (M,3), (M,3), (M,), got {src.shape}, {dst.shape}, {w.shape}")
     src_t, dst_t = np.ascontiguousarray(src.T), np.ascontiguousarray(dst.T)
+    S = _fit(src, dst, src_t, dst_t, w, cfg.scale_estimator)  # = weighted_sim3, its (3, M) copies made once
     wn = w / w.sum()
     r = _residuals(S, src_t, dst_t)
     E = _huber_energy(r, wn, cfg.huber_delta_m)

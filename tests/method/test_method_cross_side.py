@@ -203,3 +203,33 @@ def test_dominant_planes_leave_the_column_and_are_deterministic():
     assert not two[12000:].any()
     none, n0 = dominant_planes(pts, max_planes=0, min_fraction=0.05, distance_m=0.1)
     assert n0 == 0 and not none.any()
+
+
+def _select_side_reference(points, conf, cfg):
+    """select_side as first written: lexsort over the three voxel coordinates (the oracle)."""
+    idx = even_indices(len(points), cfg.max_points * cfg.preselect_factor)
+    p, c = points[idx], conf[idx]
+    ok = np.isfinite(p).all(axis=1) & np.isfinite(c) & (c > cfg.min_confidence)
+    p, c = p[ok], c[ok]
+    p, c = p[c >= np.quantile(c, cfg.confidence_quantile)], c[c >= np.quantile(c, cfg.confidence_quantile)]
+    vox = np.floor(p / cfg.voxel_m).astype(np.int64)
+    order = np.lexsort((-c, vox[:, 2], vox[:, 1], vox[:, 0]))
+    v_sorted = vox[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = np.any(v_sorted[1:] != v_sorted[:-1], axis=1)
+    p = p[order[first]]
+    return p[even_indices(len(p), cfg.max_points)], len(idx)
+
+
+@pytest.mark.parametrize("n,scale", [(5000, 1.0), (40000, 3.0), (300, 1e17)])  # last: no one-int64 key
+def test_select_side_equals_the_three_coordinate_lexsort(n, scale):
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(n, 3)) * scale
+    pts[::7] = pts[::7].round(1)  # many points in shared voxels
+    conf = rng.integers(0, 20, n).astype(np.float64)  # ties in confidence: the stable order decides
+    pts[3], conf[5] = np.nan, np.inf
+    cfg = CrossSideConfig(max_points=1000, preselect_factor=4, min_points=100, min_mutual=100)
+    sel, k = select_side(pts, conf, cfg)
+    ref, k_ref = _select_side_reference(pts, conf, cfg)
+    assert k == k_ref and len(sel) > 50
+    np.testing.assert_array_equal(sel, ref)

@@ -8,7 +8,7 @@ from rigor.config.stages import FusionConfig
 from rigor.geometry.sim3 import Sim3
 from rigor.method.fuse.cleanup import _OFFSETS, dense_table, occupied_voxels, voxel_grid, voxel_keys
 from rigor.method.fuse.fusion import block_rng, fusion_threshold, owner_points, sample_eligible
-from rigor.method.sim3_fit import _residuals, weighted_sim3
+from rigor.method.sim3_fit import _huber_energy, _residuals, weighted_sim3
 
 
 def test_dense_and_sparse_neighbour_counts_match_brute_force():
@@ -89,3 +89,17 @@ def test_weighted_sim3_recovers_a_known_similarity_and_its_residuals():
     expected = np.linalg.norm(noisy - S.apply(src), axis=1)
     np.testing.assert_allclose(_residuals(S, np.ascontiguousarray(src.T), np.ascontiguousarray(noisy.T)), expected,
                                rtol=1e-12, atol=1e-14)
+
+
+def test_huber_energy_equals_the_where_formula():
+    rng = np.random.default_rng(8)
+    r = np.abs(rng.normal(0, 0.1, 5000))
+    r[::97] = np.nan
+    wn = rng.random(5000)
+    wn /= wn.sum()
+    for delta in (0.05, 0.1, 1.0):
+        ref = float(wn @ np.where(r <= delta, 0.5 * r * r, delta * (r - 0.5 * delta)))
+        assert np.isnan(_huber_energy(r, wn, delta)) and np.isnan(ref)
+        ok = ~np.isnan(r)
+        ref = float(wn[ok] @ np.where(r[ok] <= delta, 0.5 * r[ok] * r[ok], delta * (r[ok] - 0.5 * delta)))
+        assert _huber_energy(r[ok], wn[ok], delta) == ref  # the same elementwise values and dot

@@ -69,21 +69,42 @@ def select_side(points: np.ndarray, conf: np.ndarray, cfg: CrossSideConfig) -> t
     ``points`` (N, 3) in J, ``conf`` (N,) float."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     conf = np.asarray(conf, dtype=np.float64).reshape(-1)
-    idx = even_indices(len(points), cfg.max_points * cfg.preselect_factor)
-    p, c = points[idx], conf[idx]
-    ok = np.isfinite(p).all(axis=1) & np.isfinite(c) & (c > cfg.min_confidence)
+    limit = cfg.max_points * cfg.preselect_factor
+    n_pre = min(len(points), limit)
+    p, c = (points, conf) if len(points) <= limit else (points[even_indices(len(points), limit)],
+                                                         conf[even_indices(len(points), limit)])
+    ok = np.isfinite(c) & (c > cfg.min_confidence)
+    for i in range(3):  # = isfinite(p).all(axis=1), a column at a time
+        ok &= np.isfinite(p[:, i])
     p, c = p[ok], c[ok]
     if len(c) == 0:
-        return p, len(idx)
+        return p, n_pre
     keep = c >= np.quantile(c, cfg.confidence_quantile)
     p, c = p[keep], c[keep]
     vox = np.floor(p / cfg.voxel_m).astype(np.int64)
-    order = np.lexsort((-c, vox[:, 2], vox[:, 1], vox[:, 0]))  # voxels lexicographic, best conf first
-    v_sorted = vox[order]
-    first = np.ones(len(order), dtype=bool)
-    first[1:] = np.any(v_sorted[1:] != v_sorted[:-1], axis=1)
+    key = _voxel_order_key(vox)
+    if key is None:  # a voxel grid too large for one int64 key: the same order from the three coordinates
+        order = np.lexsort((-c, vox[:, 2], vox[:, 1], vox[:, 0]))
+        v_sorted = vox[order]
+        first = np.ones(len(order), dtype=bool)
+        first[1:] = np.any(v_sorted[1:] != v_sorted[:-1], axis=1)
+    else:  # voxels lexicographic, best confidence first (lexsort is stable: the same order as above)
+        order = np.lexsort((-c, key))
+        k_sorted = key[order]
+        first = np.r_[True, k_sorted[1:] != k_sorted[:-1]]
     p = p[order[first]]
-    return p[even_indices(len(p), cfg.max_points)], len(idx)
+    return p[even_indices(len(p), cfg.max_points)], n_pre
+
+
+def _voxel_order_key(vox: np.ndarray) -> np.ndarray | None:
+    """(M,) int64 keys ordered like the rows (x, y, z) of ``vox`` (M, 3) int64 lexicographically, or None
+    when the grid's extent does not fit in one int64."""
+    lo, hi = vox.min(axis=0), vox.max(axis=0)
+    dims = (hi - lo + 1).astype(np.float64)
+    if float(np.prod(dims)) >= 2.0 ** 62:
+        return None
+    d = (hi - lo + 1).astype(np.int64)
+    return ((vox[:, 0] - lo[0]) * d[1] + (vox[:, 1] - lo[1])) * d[2] + (vox[:, 2] - lo[2])
 
 
 def structure_points(points: np.ndarray, cfg: CrossSideConfig) -> tuple[np.ndarray, int]:
