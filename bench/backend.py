@@ -3,7 +3,8 @@
 The back end is everything except the predictor, rendering and file I/O: align, repair, describe (classical
 descriptor) + retrieve, verify (the joint prediction excluded), pose graph, fusion. It runs the real stage
 functions on simulated predictions of a synthetic loop capture at 504x336 per view (views rendered and
-predicted once, before timing). Target: <= 50 ms per panorama on 2 cores, fusion I/O excluded.
+predicted once, before timing). Target: <= 50 ms per panorama on 2 cores, fusion I/O excluded; issue 13 part 4:
+<= 20 ms on one thread.
 
 Usage: ``python bench/backend.py [--panoramas 120] [--work DIR] [--repeat 1] [--cv-threads N] [--profile]
 [--json FILE] [--quality]``. ``--quality`` adds ATE and CD against the capture's ground truth
