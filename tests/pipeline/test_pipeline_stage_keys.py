@@ -122,16 +122,17 @@ def test_keys_equal_the_hand_kept_ones_of_earlier_stores(preset):
            "predict": make_key("predict", "1", {"predictor": js("predictor")}, backend, INPUTS),
            "joint": make_key("joint", "1", {"predictor": js("predictor")}, backend, INPUTS),
            "describe": make_key("describe", "1", {"descriptor": js("descriptor")}, backend, INPUTS),
-           # align at VERSION 2 (the alignment's point spread), graph at 3 (2: the weighted robust graph; 3: the
-           # Huber kernel on the metric scale gauge, plan factors), verify at 4 (3: the cross-side structure
-           # check; 4: the separation bound)
-           "align": make_key("align", "2", {"align": js("align")}, None, INPUTS),
+           # align at VERSION 3 (2: the alignment's point spread; 3: rows sampled before the validity test), graph
+           # at 3 (2: the weighted robust graph; 3: the Huber kernel on the metric scale gauge, plan factors),
+           # verify at 5 (3: the cross-side structure check; 4: the separation bound; 5: align 3's
+           # correspondences), fuse at 2 (the drawn sample)
+           "align": make_key("align", "3", {"align": js("align")}, None, INPUTS),
            "repair": make_key("repair", "1", {"repair": js("repair")}, None, INPUTS),
            "retrieve": make_key("retrieve", "1", {"retrieval": js("retrieval")}, None, INPUTS),
-           "verify": make_key("verify", "4", {"verify": js("verify"), "align": js("align"), "repair": js("repair"),
+           "verify": make_key("verify", "5", {"verify": js("verify"), "align": js("align"), "repair": js("repair"),
                                               "job": [[0, 20], [40, 60]]}, None, INPUTS),
            "graph": make_key("graph", "3", {"graph": js("graph")}, None, INPUTS),
-           "fuse": make_key("fuse", "1", {"fusion": js("fusion")}, None, INPUTS)}
+           "fuse": make_key("fuse", "2", {"fusion": js("fusion")}, None, INPUTS)}
     decls = {**METHOD_STAGES, "render": RENDER, "predict": PREDICT, "joint": JOINT, "describe": DESCRIBE}
     for name, decl in decls.items():
         b = backend if name in ("render", "predict", "joint", "describe") else None
