@@ -9,8 +9,8 @@ cam0; the stitched panorama vs the equirect ray-cast directly at cam0's centre w
 (``levelling_rotation`` of the true up), compared where the stitch covers a pixel.
 
 Usage: ``python bench/bag_quality.py --calib CAMCHAIN [--plan PNG --walk TUM [--duration-s 20] [--scale 0.25] [--width 512]
-[--cam-rate-hz 10] [--imu-rate-hz 1000] [--methods window complementary] [--tau-s 2] [--remap folded two_pass]
-[--seed 0] [--work DIR]]``.
+[--cam-rate-hz 10] [--imu-rate-hz 1000] [--methods window smoother complementary] [--tau-s 2] [--remap folded two_pass]
+[--seed 0] [--work DIR] [--reuse-bag]]``.
 """
 from __future__ import annotations
 
@@ -87,21 +87,27 @@ def main() -> None:
     ap.add_argument("--cam-rate-hz", type=float, default=10.0)
     ap.add_argument("--imu-rate-hz", type=float, default=1000.0)
     ap.add_argument("--tau-s", type=float, nargs="+", default=[2.0], help="complementary filter time constants")
-    ap.add_argument("--methods", nargs="+", default=["window", "complementary"], help="level.method values")
+    ap.add_argument("--methods", nargs="+", default=["window", "smoother", "complementary"],
+                    help="level.method values")
     ap.add_argument("--remap", nargs="+", default=["folded", "two_pass"], help="stitch.levelling_remap values "
                     "(stitch agreement of each, with the first method's levelling)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the walk's hand, the IMU noise and the world")
     ap.add_argument("--work", default="/tmp/rigor-bench-bag")
+    ap.add_argument("--reuse-bag", action="store_true", help="keep WORK/bag when it is there (the same "
+                    "arguments wrote it) and only re-stitch")
     args = ap.parse_args()
     calib_path = Path(args.calib)
     calib = read_kalibr(calib_path)
     masks = tuple(cv2.imread(str(calib_path.parent / f"mask_cam{i}.png"), cv2.IMREAD_GRAYSCALE) for i in (0, 1))
     work = Path(args.work)
-    shutil.rmtree(work, ignore_errors=True)
     t0 = time.perf_counter()
-    synthesize_bag(work / "bag", calib, masks=masks, world="floorplan" if args.plan else "loop",
-                   duration_s=args.duration_s, cam_rate_hz=args.cam_rate_hz, imu_rate_hz=args.imu_rate_hz,
-                   trajectory_tum=args.walk, floorplan=args.plan, scale=args.scale, seed=args.seed)
+    if not (args.reuse_bag and (work / "bag/gt/world.json").is_file()):
+        shutil.rmtree(work, ignore_errors=True)
+        synthesize_bag(work / "bag", calib, masks=masks, world="floorplan" if args.plan else "loop",
+                       duration_s=args.duration_s, cam_rate_hz=args.cam_rate_hz, imu_rate_hz=args.imu_rate_hz,
+                       trajectory_tum=args.walk, floorplan=args.plan, scale=args.scale, seed=args.seed)
+    for old in work.glob("capture_*"):
+        shutil.rmtree(old)
     t_synth = time.perf_counter() - t0
     small = read_kalibr(work / "bag/calib/kalibr_imucam_chain.yaml")
     small_masks = tuple(cv2.imread(str(work / f"bag/calib/mask_cam{i}.png"), cv2.IMREAD_GRAYSCALE) for i in (0, 1))
@@ -109,8 +115,8 @@ def main() -> None:
     renderer = Renderer(world_from_params(json.loads((work / "bag/gt/world.json").read_text())))
     print(f"# {machine()}\n# bag: {len(gt)} frames at {args.cam_rate_hz:g} Hz, IMU {args.imu_rate_hz:g} Hz, fisheye "
           f"{small.cam0.lens.size}, equirect {args.width}x{args.width // 2}, written in {t_synth:.0f} s")
-    runs = [("window", None)] * ("window" in args.methods) + [("complementary", t) for t in args.tau_s
-                                                              if "complementary" in args.methods]
+    runs = [(m, None) for m in args.methods if m != "complementary"] + [
+        ("complementary", t) for t in args.tau_s if "complementary" in args.methods]
     for n, (method, tau) in enumerate(runs):
         over = {"stitch.width_px": args.width, "level.method": method, "stitch.levelling_remap": args.remap[0]}
         over.update({"level.tau_s": tau} if tau else {})

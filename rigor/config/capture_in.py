@@ -38,9 +38,10 @@ class StitchConfig(Section):
 
 
 class LevelConfig(Section):
-    method: Literal["window", "complementary", "none"] = Field(
+    method: Literal["window", "smoother", "complementary", "none"] = Field(
         "window", description="window = offline: the accelerometer averaged over a Gaussian window of "
-        "window_sigma_s in the gyro-integrated frame (docs/bags.md); complementary = the reference's causal "
+        "window_sigma_s in the gyro-integrated frame (docs/bags.md); smoother = offline batch smoother of "
+        "attitude and gyro bias (gtsam, the smoother_* fields); complementary = the reference's causal "
         "filter (tau_s, accel_gate_sigma); none = nominal rig frame only")
     window_sigma_s: float = Field(5.0, gt=0, description="standard deviation (s) of the Gaussian window of "
                                   "the window method (truncated at 3 sigma)")
@@ -48,3 +49,18 @@ class LevelConfig(Section):
     accel_gate_sigma: float = Field(0.2, gt=0, description="accelerometer weight exp(-((|a|-g0)/(sigma g0))^2/2)")
     use_timeshift: bool = Field(True, description="associate IMU samples at t_cam + timeshift_cam_imu "
                                 "(the reference does not)")
+    smoother_node_dt_s: float = Field(0.5, gt=0, description="method smoother: spacing (s) of its attitude "
+                                      "nodes, each with a gravity-direction factor from the interval's mean "
+                                      "specific force")
+    smoother_bias_segment_s: float = Field(5.0, gt=0, description="method smoother: the gyro bias is constant "
+                                           "over segments of this length (s), linked by its random walk")
+    smoother_accel_sigma_mps2: float = Field(0.05, gt=0, description="method smoother: floor (m/s^2, a rig at "
+                                             "rest) of a gravity-direction factor's sigma, which also grows "
+                                             "with the interval's specific-force spread and |f| - g")
+    smoother_turn_speed_mps: float = Field(8.0, ge=0, description="method smoother: the factor's sigma also "
+                                           "grows by this speed (m/s) times the interval's mean angular rate "
+                                           "(a turn's centripetal acceleration)")
+    smoother_initial_gyro_bias_sigma_radps: float = Field(0.01, gt=0, description="method smoother: prior "
+                                                          "sigma (rad/s) of the first segment's gyro bias")
+    smoother_robust: Literal["cauchy", "huber", "none"] = Field("cauchy", description="method smoother: robust "
+                                                                "loss of the gravity-direction factors")

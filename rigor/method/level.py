@@ -18,6 +18,9 @@ which is bounded for a person walking, so its window mean is ~ dv / (g T) (a tur
 for its whole duration averages out); the window is symmetric, so a constant gyroscope bias's drift cancels
 to first order; no accelerometer gate is needed (the walking bob averages out). Measured in docs/bags.md.
 
+Smoother method (``level.method`` "smoother"): a batch smoother of attitude and gyro bias,
+:mod:`rigor.method.level_smoother`.
+
 Levelling rotation (our convention, y down): with ``up = normalize(R_cam0_imu g_lp)`` in cam0 coordinates,
 ``y = -up``, ``z = normalize(e_z - (e_z . y) y)`` (cam0's optical axis made horizontal; e_x if degenerate),
 ``x = y × z``; ``R_cam0_P = [x | y | z]`` and ``R_P_cam0 = R_cam0_P^T``. This is the reference's
@@ -33,7 +36,9 @@ import numpy as np
 
 from rigor.config.capture_in import LevelConfig
 from rigor.geometry.equirect import equirect_dirs
+from rigor.core.rig import ImuNoise
 from rigor.geometry.so3 import so3_exp_batch
+from rigor.method.level_smoother import smoother_gravity
 
 VERSION = "2"
 CONFIG_SECTIONS = ("level",)
@@ -125,8 +130,11 @@ def window_gravity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_
 
 
 def gravity_at(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_idx: np.ndarray,
-               cfg: LevelConfig) -> np.ndarray:
-    """``g_lp`` (Q, 3) by ``cfg.method`` ("window" or "complementary"; module docstring)."""
+               cfg: LevelConfig, noise: ImuNoise | None = None) -> np.ndarray:
+    """``g_lp`` (Q, 3) by ``cfg.method`` ("window", "smoother" or "complementary"; module docstring and
+    :mod:`rigor.method.level_smoother`); ``noise`` (the calibration's IMU noise) is used by the smoother."""
+    if cfg.method == "smoother":
+        return smoother_gravity(t_s, accel, gyro, sample_idx, cfg, noise)
     fn = window_gravity if cfg.method == "window" else complementary_gravity
     return fn(t_s, accel, gyro, sample_idx, cfg)
 
