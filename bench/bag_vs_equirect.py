@@ -9,7 +9,16 @@ and the same preset; ATE is read from each run's ``eval/metrics.json``. Rotation
 the estimated cam0 centres to the GT ones (Umeyama, no scale), then the angle of ``R_gt^T R_fit R_est`` per
 panorama.
 
-Usage: ``python bench/bag_vs_equirect.py --bag DIR --plan PNG [--width 512] [--preset fast] [--work DIR]``.
+``--folders same`` (like-for-like) renders the equirect folder instead at *the bag's own panorama poses and
+times*: the levelled rig of the bag run's stitched capture (``run_bag/capture/gt/trajectory.tum``), in the
+bag's world (``gt/world.json``). The simulated predictor's noise is keyed by its seed and the view indices,
+so both runs then draw the same noise for the same views at the same poses; what is left between them is the
+images (stitched from two JPEG fisheyes vs ray-cast), which only the descriptor (loop retrieval) and the
+verification see. ``--folders tum`` is the issue's comparison (the TUM walk resampled at 3 Hz from its
+start: other times along the walk, no hand); the default runs both.
+
+Usage: ``python bench/bag_vs_equirect.py --bag DIR --plan PNG [--width 512] [--preset fast] [--folders tum same]
+[--work DIR]``.
 """
 from __future__ import annotations
 
@@ -29,6 +38,8 @@ from bench.common import machine  # noqa: E402
 from rigor.geometry.sim3 import umeyama  # noqa: E402
 from rigor.geometry.so3 import rotation_angle_deg  # noqa: E402
 from rigor.io.tum import read_tum  # noqa: E402
+from rigor.synthetic.capture_writer import synthesize_capture  # noqa: E402
+from rigor.synthetic.trajectories import Walk  # noqa: E402
 
 
 def rigor(*args: str) -> float:
@@ -52,6 +63,9 @@ def main() -> None:
     ap.add_argument("--plan", required=True, help="the floor-plan PNG the bag was made from")
     ap.add_argument("--width", type=int, default=512, help="equirect width of both captures")
     ap.add_argument("--preset", default="fast")
+    ap.add_argument("--folders", nargs="+", choices=("tum", "same"), default=["tum", "same"],
+                    help="equirect folders to compare with: tum = the TUM walk at 3 Hz (the issue's), same = "
+                    "the bag's own levelled panorama poses and times (like-for-like)")
     ap.add_argument("--work", type=Path, default=Path("/tmp/rigor-bench-bag-run"))
     args = ap.parse_args()
     synth = json.loads((args.bag / "gt/world.json").read_text())["synth"]
@@ -62,23 +76,35 @@ def main() -> None:
     t_bag = rigor("run", str(args.bag / "rosbag"), "--calib", str(calib), "--set", f"stitch.width_px={args.width}",
                   *common, "--out", str(args.work / "run_bag"))
     n = len(read_tum(args.work / "run_bag/reconstruction/trajectory.tum"))
-    rigor("synth", "--out", str(args.work / "equirect"), "--world", "floorplan", "--floorplan", args.plan,
-          "--trajectory", synth["trajectory_tum"], "--panoramas", str(n), "--size", f"{args.width}x{args.width // 2}",
-          "--seed", str(synth["seed"]))
-    t_eq = rigor("run", str(args.work / "equirect"), *common, "--out", str(args.work / "run_equirect"))
     m_bag = json.loads((args.work / "run_bag/eval/metrics.json").read_text())
-    m_eq = json.loads((args.work / "run_equirect/eval/metrics.json").read_text())
     rot = cam0_rotation_errors_deg(args.work / "run_bag/reconstruction/trajectory_cam0.tum",
                                    args.bag / "gt/trajectory_cam0.tum")
     print(f"# {machine()}\n# {n} panoramas {args.width}x{args.width // 2}, preset {args.preset}, bag fisheyes "
-          f"scale {synth['scale']}, {synth['cam_rate_hz']} Hz, IMU {synth['imu_rate_hz']} Hz")
-    for name, m, t in (("bag", m_bag, t_bag), ("equirect folder", m_eq, t_eq)):
-        print(f"{name:16s} ATE SE(3) {m['ate_rmse_m']:.4f} m, Sim(3) {m['ate_sim3_rmse_m']:.4f} m, "
-              f"CD {m['cd_m']:.3f} m, run {t:.0f} s")
-    print(f"ATE ratio bag / equirect: SE(3) {m_bag['ate_rmse_m'] / m_eq['ate_rmse_m']:.3f}, "
-          f"Sim(3) {m_bag['ate_sim3_rmse_m'] / m_eq['ate_sim3_rmse_m']:.3f}")
+          f"scale {synth['scale']}, {synth['cam_rate_hz']} Hz, IMU {synth['imu_rate_hz']} Hz, seed {synth['seed']}")
+    _row("bag", m_bag, t_bag)
+    for kind in args.folders:
+        out = args.work / f"equirect_{kind}"
+        if kind == "tum":
+            rigor("synth", "--out", str(out), "--world", "floorplan", "--floorplan", args.plan, "--trajectory",
+                  synth["trajectory_tum"], "--panoramas", str(n), "--size", f"{args.width}x{args.width // 2}",
+                  "--seed", str(synth["seed"]))
+        else:
+            gt = read_tum(args.work / "run_bag/capture/gt/trajectory.tum")
+            world = json.loads((args.bag / "gt/world.json").read_text())
+            synthesize_capture(out, world="floorplan", size=(args.width, args.width // 2), seed=synth["seed"],
+                               walk_and_world=(Walk(gt.timestamps_s, gt.poses), world))
+        t_eq = rigor("run", str(out), *common, "--out", str(args.work / f"run_{kind}"))
+        m_eq = json.loads((args.work / f"run_{kind}/eval/metrics.json").read_text())
+        _row(f"folder ({kind})", m_eq, t_eq)
+        print(f"ATE ratio bag / folder ({kind}): SE(3) {m_bag['ate_rmse_m'] / m_eq['ate_rmse_m']:.3f}, "
+              f"Sim(3) {m_bag['ate_sim3_rmse_m'] / m_eq['ate_sim3_rmse_m']:.3f}")
     print(f"trajectory_cam0.tum vs GT cam0 rotation error: median {np.median(rot):.3f} deg, "
           f"p95 {np.percentile(rot, 95):.3f} deg")
+
+
+def _row(name: str, m: dict, t: float) -> None:
+    print(f"{name:16s} ATE SE(3) {m['ate_rmse_m']:.4f} m, Sim(3) {m['ate_sim3_rmse_m']:.4f} m, "
+          f"CD {m['cd_m']:.3f} m, run {t:.0f} s")
 
 
 if __name__ == "__main__":

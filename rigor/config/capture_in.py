@@ -39,7 +39,7 @@ class StitchConfig(Section):
 
 class LevelConfig(Section):
     method: Literal["window", "smoother", "complementary", "none"] = Field(
-        "window", description="window = offline: the accelerometer averaged over a Gaussian window of "
+        "smoother", description="window = offline: the accelerometer averaged over a Gaussian window of "
         "window_sigma_s in the gyro-integrated frame (docs/bags.md); smoother = offline batch smoother of "
         "attitude and gyro bias (gtsam, the smoother_* fields); complementary = the reference's causal "
         "filter (tau_s, accel_gate_sigma); none = nominal rig frame only")

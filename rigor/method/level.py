@@ -8,7 +8,7 @@ per IMU sample ``dt = max(t_k - t_{k-1}, 1e-6)``, ``alpha = 1 - exp(-dt / tau)``
 force in the IMU frame: physically *up* at rest. A frame takes the sample nearest its time (ties: the
 earlier one); the time is ``t_cam + timeshift_cam_imu`` unless ``level.use_timeshift`` is off.
 
-Window method (``level.method`` "window", the default; offline, the whole bag is known): the gyroscope is
+Window method (``level.method`` "window"; offline, the whole bag is known): the gyroscope is
 integrated once over the stream, ``R_k = R_{k-1} Exp(omega_k min(dt, 0.1))`` (IMU frame at sample k -> a
 drifting reference frame W), the specific force is rotated into W, ``f_W,k = R_k a_k``, and a frame's
 ``g_lp`` is the Gaussian-weighted mean of ``f_W`` over ``t_i ± 3 window_sigma_s`` (weights
@@ -18,7 +18,7 @@ which is bounded for a person walking, so its window mean is ~ dv / (g T) (a tur
 for its whole duration averages out); the window is symmetric, so a constant gyroscope bias's drift cancels
 to first order; no accelerometer gate is needed (the walking bob averages out). Measured in docs/bags.md.
 
-Smoother method (``level.method`` "smoother"): a batch smoother of attitude and gyro bias,
+Smoother method (``level.method`` "smoother", the default; offline): a batch smoother of attitude and gyro bias,
 :mod:`rigor.method.level_smoother`.
 
 Levelling rotation (our convention, y down): with ``up = normalize(R_cam0_imu g_lp)`` in cam0 coordinates,
@@ -40,7 +40,7 @@ from rigor.core.rig import ImuNoise
 from rigor.geometry.so3 import so3_exp_batch
 from rigor.method.level_smoother import smoother_gravity
 
-VERSION = "2"
+VERSION = "3"  # 3: the default level.method is the smoother
 CONFIG_SECTIONS = ("level",)
 MAX_GYRO_DT_S = 0.1
 

@@ -119,7 +119,8 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
                        rate_hz: float = 3.0, trajectory_tum: str | Path | None = None,
                        floorplan: str | Path | None = None, floorplan_resolution_m: float = 0.01,
                        people: int = 0, seed: int = 0, gt_vis_width: int = VIS_WIDTH, walk: str | None = None,
-                       length_m: float | None = None, revisits: int = 0, progress=None) -> Capture:
+                       length_m: float | None = None, revisits: int = 0, progress=None,
+                       walk_and_world: tuple[Walk, dict[str, Any]] | None = None) -> Capture:
     """Render a synthetic capture into ``out_dir`` (new or empty) and return its :class:`Capture`.
 
     ``size`` = (W, H) of the panoramas, W = 2 H. ``n_panoramas`` None = 120 (loop) or every sample of the
@@ -128,6 +129,10 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
     ``revisits``); see :func:`plan_capture`.
     ``gt_vis_width``: narrowest equirect whose rays decide which surfaces the GT cloud holds (tests lower it).
     ``progress(stage, i, n)``, when given, is called after each panorama and after the GT cloud.
+    ``walk_and_world``: render exactly these panorama poses (their timestamps kept) in the world of these
+    parameters instead of planning them (``world``, ``trajectory_tum``, ``n_panoramas`` ... are then only
+    recorded): e.g. the levelled rig of a stitched bag, for a like-for-like comparison
+    (``bench/bag_vs_equirect.py --same-poses``).
     """
     walk_kind = walk
     width, height = (int(x) for x in size)
@@ -135,10 +140,13 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
         raise ConfigError(f"panorama size {width}x{height} is not 2:1 (W = 2 H, H >= 8)")
     out = Path(out_dir)
     check_out_dir(out)
-    walk, params = plan_capture(world=world, n_panoramas=n_panoramas, rate_hz=rate_hz,
-                                trajectory_tum=trajectory_tum, floorplan=floorplan,
-                                floorplan_resolution_m=floorplan_resolution_m, people=people, seed=seed,
-                                walk=walk_kind, length_m=length_m, revisits=revisits)
+    if walk_and_world is None:
+        walk, params = plan_capture(world=world, n_panoramas=n_panoramas, rate_hz=rate_hz,
+                                    trajectory_tum=trajectory_tum, floorplan=floorplan,
+                                    floorplan_resolution_m=floorplan_resolution_m, people=people, seed=seed,
+                                    walk=walk_kind, length_m=length_m, revisits=revisits)
+    else:
+        walk, params = walk_and_world[0], {k: v for k, v in walk_and_world[1].items() if k != "synth"}
     params["synth"] = {"world": world, "n_panoramas": len(walk), "size": [width, height], "rate_hz": rate_hz,
                        "trajectory_tum": str(trajectory_tum) if trajectory_tum else None, "seed": int(seed),
                        "walk": walk_kind or ("trajectory" if trajectory_tum else "loop")}
@@ -166,7 +174,7 @@ def synthesize_capture(out_dir: str | Path, *, world: Literal["loop", "floorplan
             progress("gt cloud", 1, 1)
         gt = GroundTruth(trajectory="gt/trajectory.tum", cloud="gt/cloud.ply", depth_dir="gt/depth",
                          mask_dir="gt/masks", world=params)
-        frames = tum_frame_times(trajectory_tum, walk, rate_hz) if trajectory_tum else None
+        frames = tum_frame_times(trajectory_tum, walk, rate_hz) if trajectory_tum and not walk_and_world else None
         capture = Capture(root=str(out), source="synthetic", equirect_size=(width, height),
                           panoramas=tuple(panos), ground_truth=gt,
                           frame_timestamps_s=None if frames is None else tuple(float(x) for x in frames))

@@ -109,7 +109,7 @@ def test_gravity_at_dispatches_on_the_method():
     i = np.array([499])
     np.testing.assert_allclose(gravity_at(t, acc, gyro, i, LevelConfig(method="complementary")),
                                complementary_gravity(t, acc, gyro, i, LevelConfig()))
-    np.testing.assert_allclose(gravity_at(t, acc, gyro, i, LevelConfig()),
+    np.testing.assert_allclose(gravity_at(t, acc, gyro, i, LevelConfig(method="window")),
                                window_gravity(t, acc, gyro, i, LevelConfig()))
 
 
