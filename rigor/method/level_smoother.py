@@ -21,9 +21,10 @@ segment. Factors:
 
 Solved by Levenberg-Marquardt from the gyro integrated once and turned so that the stream's mean specific
 force is up; then once more with the measurements' in-interval rotations from the bias-corrected gyro (with
-the raw gyro a constant bias b tilts each interval's mean by ~ b T_node / 2). A frame's ``g_lp`` (what the other methods return: specific-force direction times g0 in the IMU
-frame) is the node before it carried to the frame's sample by the bias-corrected gyro. Measured in
-docs/bags.md ("Levelling methods"): on 30 s walks the walk's own accelerations, not the gyro, set the floor.
+the raw gyro a constant bias b tilts each interval's mean by ~ b T_node / 2). A frame's ``g_lp`` (what the
+other methods return: specific-force direction times g0 in the IMU frame) is the node before it carried to
+the frame's sample by the bias-corrected gyro. Measured in docs/bags.md (step 4, "Level"): on 30 s walks the
+walk's own accelerations, not the IMU's noise, set the floor.
 """
 from __future__ import annotations
 

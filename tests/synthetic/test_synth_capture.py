@@ -167,3 +167,20 @@ def test_floorplan_capture_along_hilti_gt(tmp_path):
     rng = load_gt_range(load_capture_json(out), 0)
     assert np.isfinite(rng).all()  # the cropped world is closed
     assert np.nanmin(rng) > 0.3
+
+
+def test_given_poses_and_world_are_rendered_as_they_are(tmp_path):
+    from rigor.synthetic.capture_writer import plan_capture
+    from rigor.synthetic.trajectories import Walk
+
+    walk, world = plan_capture(world="loop", n_panoramas=4, rate_hz=3.0, trajectory_tum=None, floorplan=None,
+                               floorplan_resolution_m=0.01, people=0, seed=1)
+    t = np.array([10000.0, 10000.3, 10000.7])  # a bag's irregular panorama times
+    T = walk.T_world_pano[:3].copy()
+    T[1, :3, 3] += [0.05, -0.02, 0.01]  # a hand's offset: not a pose the planner would give
+    cap = synthesize_capture(tmp_path / "c", size=(32, 16), gt_vis_width=32, walk_and_world=(Walk(t, T), world))
+    gt = read_tum(tmp_path / "c/gt/trajectory.tum")
+    np.testing.assert_allclose(gt.timestamps_s, t, atol=1e-6)
+    np.testing.assert_allclose(gt.poses, T, atol=1e-6)
+    assert [p.timestamp_s for p in cap.panoramas] == pytest.approx(list(t), abs=1e-6)
+    assert {k: v for k, v in cap.ground_truth.world.items() if k != "synth"} == world
