@@ -18,7 +18,7 @@ verification see. ``--folders tum`` is the issue's comparison (the TUM walk resa
 start: other times along the walk, no hand); the default runs both.
 
 Usage: ``python bench/bag_vs_equirect.py --bag DIR --plan PNG [--width 512] [--preset fast] [--folders tum same]
-[--work DIR]``.
+[--predictor-seed S] [--work DIR]``.
 """
 from __future__ import annotations
 
@@ -66,6 +66,8 @@ def main() -> None:
     ap.add_argument("--folders", nargs="+", choices=("tum", "same"), default=["tum", "same"],
                     help="equirect folders to compare with: tum = the TUM walk at 3 Hz (the issue's), same = "
                     "the bag's own levelled panorama poses and times (like-for-like)")
+    ap.add_argument("--predictor-seed", type=int, default=None, help="predictor.simulated.seed of every run "
+                    "(default: the config's)")
     ap.add_argument("--work", type=Path, default=Path("/tmp/rigor-bench-bag-run"))
     args = ap.parse_args()
     synth = json.loads((args.bag / "gt/world.json").read_text())["synth"]
@@ -73,6 +75,8 @@ def main() -> None:
     args.work.mkdir(parents=True)
     calib = args.bag / "calib/kalibr_imucam_chain.yaml"
     common = ["--preset", args.preset, "--no-flow"]
+    if args.predictor_seed is not None:
+        common += ["--set", f"predictor.simulated.seed={args.predictor_seed}"]
     t_bag = rigor("run", str(args.bag / "rosbag"), "--calib", str(calib), "--set", f"stitch.width_px={args.width}",
                   *common, "--out", str(args.work / "run_bag"))
     n = len(read_tum(args.work / "run_bag/reconstruction/trajectory.tum"))
@@ -80,7 +84,8 @@ def main() -> None:
     rot = cam0_rotation_errors_deg(args.work / "run_bag/reconstruction/trajectory_cam0.tum",
                                    args.bag / "gt/trajectory_cam0.tum")
     print(f"# {machine()}\n# {n} panoramas {args.width}x{args.width // 2}, preset {args.preset}, bag fisheyes "
-          f"scale {synth['scale']}, {synth['cam_rate_hz']} Hz, IMU {synth['imu_rate_hz']} Hz, seed {synth['seed']}")
+          f"scale {synth['scale']}, {synth['cam_rate_hz']} Hz, IMU {synth['imu_rate_hz']} Hz, seed {synth['seed']}, "
+          f"predictor seed {args.predictor_seed if args.predictor_seed is not None else 'default'}")
     _row("bag", m_bag, t_bag)
     for kind in args.folders:
         out = args.work / f"equirect_{kind}"

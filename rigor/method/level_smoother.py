@@ -63,8 +63,8 @@ def _check_stream(t: np.ndarray, cfg: LevelConfig) -> np.ndarray:
 
 
 def _initial_rotations(t: np.ndarray, gyro: np.ndarray) -> np.ndarray:
-    """``R_nav_imu`` (M, 3, 3): the gyro integrated once (increment k over [t_k, t_k+1] at omega_k, as the
-    preintegration), turned so that the mean specific force is nav's z."""
+    """``R_W_imu`` (M, 3, 3): the gyro integrated once from the identity (increment k over [t_k, t_k+1] at
+    omega_k, as the preintegration does)."""
     inc = so3_exp_batch(gyro[:-1] * np.diff(t)[:, None])
     R = np.empty((len(t), 3, 3))
     R[0] = np.eye(3)
@@ -97,7 +97,7 @@ def _build(t, acc, gyro, nodes, R0, g0, cfg: LevelConfig, noise: ImuNoise):
     from gtsam.symbol_shorthand import B, R as RK
 
     graph, init = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    seg = np.minimum(((t[nodes] - t[0]) // cfg.smoother_bias_segment_s).astype(int), 10**9)
+    seg = ((t[nodes] - t[0]) // cfg.smoother_bias_segment_s).astype(int)  # bias segment of each node
     for b in range(int(seg.max()) + 1):
         init.insert(B(b), np.zeros(3))
         if b:

@@ -93,7 +93,10 @@ def plan_bag(bag_dir: Path, calib: RigCalibration, calib_path: Path, masks: tupl
         check_imu(index, cfg.bag, stamps)
         shift = calib.cam0.timeshift_cam_imu_s if cfg.level.use_timeshift else 0.0
         idx = nearest_sample(index.imu_t_s, stamps + shift)
-        g = gravity_at(index.imu_t_s, index.imu_accel, index.imu_gyro, idx, cfg.level, calib.imu)
+        try:
+            g = gravity_at(index.imu_t_s, index.imu_accel, index.imu_gyro, idx, cfg.level, calib.imu)
+        except CaptureError as e:  # name the bag and topic (the level stage sees only arrays)
+            raise CaptureError(f"{bag_file(bag_dir)}: {cfg.bag.imu_topic}: {e}") from None
         R = level_rotations(g, calib.cam0.T_cam_imu[:3, :3])
     job = BagJob(bag_dir, index, sel, calib, calib_path, masks, R)
     _check_size(job, cfg)
