@@ -89,7 +89,7 @@ def test_calibration_of_another_size_is_refused(bag, tmp_path):
 def test_an_imu_stream_too_short_for_the_smoother_names_the_bag(bag, tmp_path):
     long_nodes = load_config("paper", None, {"stitch.width_px": 64, "level.smoother_node_dt_s": 5.0})
     with pytest.raises(CaptureError, match=r"rosbag\.db3: /imu/data_raw: the IMU stream spans 3\.\d+ s .*at least "
-                       r"10 s .*level\.method window") as err:
+                       r"10 s .*level\.method window"):
         _stitch(bag, tmp_path, cfg=long_nodes)
     assert not (tmp_path / "cap").exists()
 
