@@ -18,8 +18,8 @@ which is bounded for a person walking, so its window mean is ~ dv / (g T) (a tur
 for its whole duration averages out); the window is symmetric, so a constant gyroscope bias's drift cancels
 to first order; no accelerometer gate is needed (the walking bob averages out). Measured in docs/bags.md.
 
-Smoother method (``level.method`` "smoother", the default; offline): a batch smoother of attitude and gyro bias,
-:mod:`rigor.method.level_smoother`.
+Smoother method (``level.method`` "smoother", the default; offline): a batch smoother of attitude and gyro
+bias, :mod:`rigor.method.level_smoother`.
 
 Levelling rotation (our convention, y down): with ``up = normalize(R_cam0_imu g_lp)`` in cam0 coordinates,
 ``y = -up``, ``z = normalize(e_z - (e_z . y) y)`` (cam0's optical axis made horizontal; e_x if degenerate),
@@ -35,8 +35,8 @@ import cv2
 import numpy as np
 
 from rigor.config.capture_in import LevelConfig
-from rigor.geometry.equirect import equirect_dirs
 from rigor.core.rig import ImuNoise
+from rigor.geometry.equirect import equirect_dirs
 from rigor.geometry.so3 import so3_exp_batch
 from rigor.method.level_smoother import smoother_gravity
 
