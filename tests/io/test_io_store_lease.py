@@ -34,6 +34,8 @@ def race(store):
             time.sleep(2)  # hold it while the others try and the test looks
     except LockTimeoutError:
         print("lost", flush=True)
+    except Exception as exc:  # one line per racer, whatever happens: the test shows it
+        print("error", type(exc).__name__, repr(str(exc))[:300].replace(" ", "_"), flush=True)
 threads = [threading.Thread(target=race, args=(s,)) for s in stores]
 [t.start() for t in threads]
 [t.join() for t in threads]
@@ -47,15 +49,17 @@ def _lock_key(bucket: str, prefix: str, key: str) -> str:
 def test_exactly_one_of_many_racing_processes_and_threads_wins(s3_bucket, moto_s3):
     url, key = f"s3://{s3_bucket}/race", "feedc0de"
     procs = [subprocess.Popen([sys.executable, "-c", RACER, str(REPO), url, key, str(THREADS)], text=True,
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE) for _ in range(PROCESSES)]
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for _ in range(PROCESSES)]
     try:
         assert [p.stdout.readline().strip() for p in procs] == ["ready"] * PROCESSES
         for p in procs:  # all at once: each process's threads try the moment it reads the line
             p.stdin.write("go\n")
             p.stdin.flush()
         lines = [p.stdout.readline().split() for p in procs for _ in range(THREADS)]
-        winners = [ln[1] for ln in lines if ln[0] == "won"]
-        assert len(winners) == 1 and sum(ln == ["lost"] for ln in lines) == PROCESSES * THREADS - 1, lines
+        winners = [ln[1] for ln in lines if ln[:1] == ["won"]]
+        assert len(winners) == 1 and sum(ln == ["lost"] for ln in lines) == PROCESSES * THREADS - 1, \
+            (lines, [p.stderr.read() if p.poll() is not None else "(running)" for p in procs])
         body = moto_s3.client().get_object(Bucket=s3_bucket, Key=_lock_key(s3_bucket, "race", key))["Body"]
         assert json.loads(body.read())["token"] == winners[0]  # the lease names the one winner
         assert [p.wait(60) for p in procs] == [0] * PROCESSES
