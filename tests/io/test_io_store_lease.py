@@ -27,15 +27,19 @@ stores = [ArtifactStore(url) for _ in range(n)]
 assert all(s.fs.conditional() is not None for s in stores)
 print("ready", flush=True)
 sys.stdin.readline()
+out = threading.Lock()
+def say(*words):  # one whole line per racer: print() from threads can interleave "lost" and its newline
+    with out:
+        print(*words, flush=True)
 def race(store):
     try:
         with store.lock(key, timeout_s=0, ttl_s=60) as owner:  # one attempt
-            print("won", owner["token"], flush=True)
+            say("won", owner["token"])
             time.sleep(2)  # hold it while the others try and the test looks
     except LockTimeoutError:
-        print("lost", flush=True)
+        say("lost")
     except Exception as exc:  # one line per racer, whatever happens: the test shows it
-        print("error", type(exc).__name__, repr(str(exc))[:300].replace(" ", "_"), flush=True)
+        say("error", type(exc).__name__, repr(str(exc))[:300].replace(" ", "_"))
 threads = [threading.Thread(target=race, args=(s,)) for s in stores]
 [t.start() for t in threads]
 [t.join() for t in threads]
@@ -59,7 +63,8 @@ def test_exactly_one_of_many_racing_processes_and_threads_wins(s3_bucket, moto_s
         lines = [p.stdout.readline().split() for p in procs for _ in range(THREADS)]
         winners = [ln[1] for ln in lines if ln[:1] == ["won"]]
         assert len(winners) == 1 and sum(ln == ["lost"] for ln in lines) == PROCESSES * THREADS - 1, \
-            (lines, [p.stderr.read() if p.poll() is not None else "(running)" for p in procs])
+            ([ln for ln in lines if ln != ["lost"]], [p.stderr.read() if p.poll() is not None else "(running)"
+                                                      for p in procs])
         body = moto_s3.client().get_object(Bucket=s3_bucket, Key=_lock_key(s3_bucket, "race", key))["Body"]
         assert json.loads(body.read())["token"] == winners[0]  # the lease names the one winner
         assert [p.wait(60) for p in procs] == [0] * PROCESSES
