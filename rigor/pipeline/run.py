@@ -83,7 +83,8 @@ def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
         joints = [run("joint", partial(joint_predict, ctx), j, chunks(list(range(*j.range_a)) + list(range(*j.range_b))),
                       after=p) for j, p in zip(jobs, later)]
         if normalised:
-            joints = [run("normalise", partial(normalise, ctx), r, f"joint-{n:04d}", after=r) for n, r in enumerate(joints)]
+            joints = [run("normalise", partial(normalise, ctx), r, f"joint-{n:04d}", after=r)
+                      for n, r in enumerate(joints)]
         sched.barrier()
         verifies = [run("verify", partial(verify, ctx), j, r, {i: preds[i] for i in (j.block_a.index, j.block_b.index)},
                         after=p) for j, r, p in zip(jobs, joints, later)]
