@@ -15,14 +15,22 @@ COMMANDS = ("synth", "render", "stitch", "run", "localize", "demo", "ablate", "e
             "view", "weights")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or with ``only`` that one subcommand's (its module alone is imported: ``rigor status``
+    during a run must not pay for the imports of ``rigor run``)."""
     parser = argparse.ArgumentParser(prog="rigor", description="Globally consistent reconstruction from 360° walks")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         module = importlib.import_module(f"rigor.cli.{name}")
         module.add_parser(sub)
     return parser
+
+
+def _command_of(argv: list[str]) -> str | None:
+    """The subcommand named by ``argv`` (the first word that is not an option), if it is one of ours."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    return word if word in COMMANDS else None
 
 
 RUN_LOGGERS = ("prefect.task_runs", "prefect.flow_runs")
@@ -68,7 +76,8 @@ def log_handler() -> logging.Handler:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command_of(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, handlers=[log_handler()])
     for noisy in ("httpx", "httpcore"):

@@ -1,14 +1,19 @@
-"""Options shared by `rigor run`, `rigor demo` and `rigor ablate`, and the effective config they build."""
+"""Options shared by `rigor run`, `rigor demo` and `rigor ablate`, and the effective config they build.
+
+The config package is imported where it is used: `rigor status` takes only the store option from here."""
 from __future__ import annotations
 
-import yaml
+from typing import TYPE_CHECKING
 
-from rigor.config import PRESETS, RigorConfig, load_config
-from rigor.config.user_weights import read_weights_file, weights_overrides
 from rigor.errors import ConfigError
+
+if TYPE_CHECKING:
+    from rigor.config import RigorConfig
 
 
 def add_config_args(p, preset_default: str = "paper", preset_help: str = "named preset") -> None:
+    from rigor.config import PRESETS
+
     p.add_argument("--config", help="YAML file with config overrides")
     p.add_argument("--preset", default=preset_default, choices=list(PRESETS), help=preset_help)
     p.add_argument("--predictor", choices=["simulated", "da3"], help="predictor (default: simulated on synthetic "
@@ -36,6 +41,11 @@ def add_store_options_arg(p) -> None:
 
 
 def config_from_args(args, synthetic: bool) -> RigorConfig:
+    import yaml
+
+    from rigor.config import load_config
+    from rigor.config.user_weights import read_weights_file, weights_overrides
+
     over: dict = {}
     for item in args.set:
         if "=" not in item:

@@ -1,7 +1,9 @@
 """The run record ``OUT/run.json``: provenance of a run and, per stage unit, executed / reused / failed.
 
-The file is rewritten atomically (temporary file + ``os.replace``) after every change, so ``rigor status``
-can read it at any moment of a running flow. One process owns a RunLog (the flow process); it is safe for
+The file is rewritten atomically (temporary file + ``os.replace``), so ``rigor status`` can read it at any
+moment of a running flow: at once when the run starts, ends or a unit fails, otherwise at most every
+``write_interval_s`` (0.5 s; a timer writes the last change), so that a run of thousands of units does not
+serialise the whole record twice per unit (issue 13). One process owns a RunLog (the flow process); it is safe for
 the threads of a ``ThreadPoolTaskRunner``. Workers in other processes report back to that process instead
 of writing the file themselves.
 
@@ -105,32 +107,58 @@ class _UnitHandle:
         self.executed = True
 
 
-class RunLog:
-    """Writes ``run.json`` for one run. Construct it with the run's provenance; it writes at once."""
+WRITE_INTERVAL_S = 0.5
 
-    def __init__(self, path: str | os.PathLike, **fields: Any) -> None:
+
+class RunLog:
+    """Writes ``run.json`` for one run. Construct it with the run's provenance; it writes at once.
+
+    ``write_interval_s``: the shortest time between two writes of unit progress (0 = after every change).
+    """
+
+    def __init__(self, path: str | os.PathLike, write_interval_s: float = WRITE_INTERVAL_S, **fields: Any) -> None:
         p = Path(path)
         self.path = p / "run.json" if p.suffix != ".json" else p
         self.record = RunRecord(**fields)
+        self.write_interval_s = float(write_interval_s)
         self._lock = threading.RLock()
         self._t0: dict[str, float] = {}
+        self._by_name: dict[str, UnitRecord] = {}
+        self._timer: threading.Timer | None = None
+        self._last_write = 0.0
         self._write()
 
     def _write(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-        tmp.write_text(json.dumps(self.record.model_dump(mode="json"), indent=1))
-        os.replace(tmp, self.path)
+        with self._lock:
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+            tmp.write_text(json.dumps(self.record.model_dump(mode="json"), indent=1))
+            os.replace(tmp, self.path)
+            self._last_write = time.monotonic()
+
+    def _changed(self) -> None:
+        """Write now when the last write is older than the interval, else once it is (one timer at a time)."""
+        wait = self._last_write + self.write_interval_s - time.monotonic()
+        if wait <= 0:
+            self._write()
+        elif self._timer is None:
+            self._timer = threading.Timer(wait, self._write)
+            self._timer.daemon = True
+            self._timer.start()
 
     def _unit(self, name: str, key: str | None = None, kind: str | None = None) -> UnitRecord:
-        for unit in self.record.units:
-            if unit.name == name:
-                if key:
-                    unit.key = key
-                return unit
+        unit = self._by_name.get(name)
+        if unit is not None:
+            if key:
+                unit.key = key
+            return unit
         stage = name.split("/", 1)[0]
         unit = UnitRecord(name=name, stage=stage, key=key or "", kind=kind or stage)
         self.record.units.append(unit)
+        self._by_name[name] = unit
         return unit
 
     def set_backends(self, backends: dict[str, Any]) -> None:
@@ -158,7 +186,7 @@ class RunLog:
                 unit = self._unit(name, key, kind)
                 if unit.status in ("failed", "running"):
                     unit.status = "pending"
-            self._write()
+            self._changed()
 
     def start_unit(self, name: str, key: str, kind: str | None = None) -> None:
         """Mark ``name`` running (creates it if it was not planned)."""
@@ -166,7 +194,7 @@ class RunLog:
             unit = self._unit(name, key, kind)
             unit.status, unit.started, unit.finished, unit.error = "running", utc_now(), None, None
             self._t0[name] = time.perf_counter()
-            self._write()
+            self._changed()
 
     def finish_unit(self, name: str, status: Status = "executed", seconds: float | None = None,
                     error: str | None = None) -> None:
@@ -177,7 +205,10 @@ class RunLog:
             unit.status, unit.finished, unit.error = status, utc_now(), error
             unit.seconds = seconds if seconds is not None else (
                 round(time.perf_counter() - t0, 4) if t0 is not None else None)
-            self._write()
+            if status == "failed":
+                self._write()
+            else:
+                self._changed()
 
     @contextlib.contextmanager
     def track(self, name: str, key: str, kind: str | None = None) -> Iterator[_UnitHandle]:

@@ -28,7 +28,6 @@ from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from zarr.codecs import ZstdCodec
 
 from rigor.errors import ArtifactError
 from rigor.io.store_fs import StoreFS
@@ -140,6 +139,8 @@ class ArtifactStore:
                   if self.fs.is_local else final)
         marker = {"format": FORMAT, "kind": kind, "key": key, "checksums": checks, "summary": summ,
                   "written_at": time.time()}
+        from zarr.codecs import ZstdCodec
+
         try:
             group = self.fs.open_group(target, mode="w")
             for name, a in arrays.items():

@@ -21,15 +21,16 @@ import shutil
 import threading
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import fsspec
-import zarr
 from fsspec.implementations.local import LocalFileSystem
-from zarr.storage import FsspecStore, LocalStore
 
 from rigor.errors import ArtifactError, ConfigError
 from rigor.io.store_cas import S3Conditional, conditional_writes
+
+if TYPE_CHECKING:
+    import zarr
 
 log = logging.getLogger(__name__)
 
@@ -195,12 +196,17 @@ class StoreFS:
         log.warning("artifact %s quarantined: %s", self.url(path), reason)
 
     def zarr_store(self, path: str, *, read_only: bool) -> Any:
-        """A zarr v3 store object for the group at ``path``."""
+        """A zarr v3 store object for the group at ``path`` (zarr is imported here, not with the module: reading
+        markers, as ``rigor status`` does, needs none of it)."""
+        from zarr.storage import FsspecStore, LocalStore
+
         if self.is_local:
             return LocalStore(path, read_only=read_only)
         return FsspecStore.from_url(self.fs.unstrip_protocol(path), read_only=read_only,
                                     storage_options=self.storage_options or None)
 
     def open_group(self, path: str, *, mode: str) -> zarr.Group:
+        import zarr
+
         return zarr.open_group(store=self.zarr_store(path, read_only=(mode == "r")), mode=mode,
                                zarr_format=3)  # every artifact is v3: no probing for v2 metadata

@@ -40,6 +40,8 @@ class Node:
     seq: int
     deps: list["Node"] = field(default_factory=list)
     rank: tuple = ()  # the lane's order: (place, seq)
+    missing: int = 0  # inputs not yet done
+    dependents: list["Node"] = field(default_factory=list)  # units waiting for this one (once per argument)
     done: bool = False
     value: Any = None
     error: BaseException | None = None
@@ -84,7 +86,6 @@ class Scheduler:
         self._announced: set[str] = set()
         self._ready: dict[bool, list] = {True: [], False: []}  # device lane?, heap of (rank, node)
         self._running = {True: 0, False: 0}
-        self._waiting: list[Node] = []
         self._nodes: list[Node] = []
         self._finished: queue.SimpleQueue = queue.SimpleQueue()
         self._counts: dict[str, list[int]] = {}  # stage -> [done, submitted]
@@ -99,8 +100,13 @@ class Scheduler:
         node = Node(stage, fn, args, self._seq, _deps_of(args), rank=rank)
         self._seq += 1
         self._counts.setdefault(stage, [0, 0])[1] += 1
-        self._waiting.append(node)
+        for dep in node.deps:
+            if not dep.done or dep.error is not None:
+                node.missing += 1
+                dep.dependents.append(node)
         self._nodes.append(node)
+        if node.missing == 0:
+            self._make_ready(node)
         self._pump()
         return node
 
@@ -125,14 +131,11 @@ class Scheduler:
             self.result(node)
 
     # ------------------------------------------------------------------ internals (driving thread only)
+    def _make_ready(self, node: Node) -> None:
+        heapq.heappush(self._ready[node.stage in DEVICE_STAGES], (node.rank, node))
+
     def _pump(self) -> None:
-        still = []
-        for node in self._waiting:
-            if all(d.done and d.error is None for d in node.deps):
-                heapq.heappush(self._ready[node.stage in DEVICE_STAGES], (node.rank, node))
-            else:
-                still.append(node)
-        self._waiting = still
+        """Start ready units while their lane has room (each event costs its own edges, not every unit)."""
         if self._failed is not None:
             return
         for device, limit in ((True, DEVICE_SLOTS), (False, self._cpu_workers)):
@@ -167,6 +170,11 @@ class Scheduler:
             node.error = exc
             if self._failed is None:
                 self._failed = node
+        if node.error is None:
+            for child in node.dependents:
+                child.missing -= 1
+                if child.missing == 0:
+                    self._make_ready(child)
         counts = self._counts[node.stage]
         counts[0] += 1
         if self._progress and node.error is None:

@@ -19,7 +19,7 @@ def _keys(n: int) -> list[str]:
 def test_status_table_json_and_store_lookup(tmp_path, capsys):
     store = ArtifactStore(str(tmp_path / "store"))
     keys = _keys(3)
-    log = RunLog(tmp_path / "out", capture="walk", store=store.url)
+    log = RunLog(tmp_path / "out", write_interval_s=0, capture="walk", store=store.url)  # each change shown
     log.set_pending([(f"predict/block-{i:04d}", k) for i, k in enumerate(keys)])
     with log.track("predict/block-0000", keys[0]):
         store.write("predict", keys[0], {"d": np.zeros(2)}, {})

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 
 import pytest
 
@@ -18,7 +19,7 @@ def _keys(n: int) -> list[str]:
 
 def test_runlog_records_units_and_reloads(tmp_path):
     keys = _keys(3)
-    log = RunLog(tmp_path, capture="cap", input_digest="d" * 64, config={"a": 1},
+    log = RunLog(tmp_path, write_interval_s=0, capture="cap", input_digest="d" * 64, config={"a": 1},
                  versions=installed_versions(), backends={"predictor": {"kind": "simulated"}})
     log.set_pending([(f"predict/block-{i:04d}", k) for i, k in enumerate(keys)] + [("graph", keys[0], "graph")])
     rec = runlog.load(tmp_path)
@@ -44,7 +45,7 @@ def test_runlog_records_units_and_reloads(tmp_path):
 
 
 def test_readers_never_see_a_partial_file_while_threads_write(tmp_path):
-    log = RunLog(tmp_path)
+    log = RunLog(tmp_path, write_interval_s=0)  # every change written: as many writes as possible
     stop, errors = threading.Event(), []
 
     def reader():
@@ -65,6 +66,32 @@ def test_readers_never_see_a_partial_file_while_threads_write(tmp_path):
     stop.set()
     threads[0].join()
     assert errors == [] and len(runlog.load(tmp_path).units) == 80
+
+
+def test_progress_writes_are_throttled_and_the_last_change_lands(tmp_path, monkeypatch):
+    writes = []
+    real_replace = runlog.os.replace
+    monkeypatch.setattr(runlog.os, "replace", lambda a, b: (writes.append(b), real_replace(a, b)))
+    log = RunLog(tmp_path, write_interval_s=0.3)
+    keys = _keys(1) * 300
+    t0 = time.monotonic()
+    log.set_pending([(f"render/chunk-{i:04d}", k) for i, k in enumerate(keys)])
+    for i in range(300):
+        log.start_unit(f"render/chunk-{i:04d}", keys[i])
+        log.finish_unit(f"render/chunk-{i:04d}", "executed")
+    assert len(writes) <= 2 + (time.monotonic() - t0) / 0.3      # 601 changes: one write per interval at most
+    deadline = time.monotonic() + 5
+    while runlog.load(tmp_path).totals()["executed"] < 300 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert runlog.load(tmp_path).totals()["executed"] == 300     # the timer wrote the last change
+    n = len(writes)
+    log.start_unit("predict/block-0000", keys[0])
+    log.finish_unit("predict/block-0000", "failed", error="boom")  # a failure is written at once
+    assert len(writes) > n and runlog.load(tmp_path).totals()["failed"] == 1
+    log.start_unit("graph", keys[0])
+    log.finish_run("completed")                                  # so is the end of the run
+    rec = runlog.load(tmp_path)
+    assert rec.status == "completed" and rec.units[-1].status == "running"
 
 
 def test_load_errors_are_clear(tmp_path):

@@ -40,3 +40,19 @@ def test_a_two_by_one_rectangle_keeps_its_aspect_and_height_does_not_show():
 
 def test_scale_bar_lengths_are_round_and_about_a_fifth():
     assert nice_length(12.0) == 2.0 and nice_length(0.4) == pytest.approx(0.05) and nice_length(100) == 20
+
+
+def test_a_large_plan_is_drawn_min_pooled_with_its_walls_in_place():
+    from rigor.pipeline.export.report_figures import plan_min_pooled
+
+    plan = np.full((4206, 7351), 255, np.uint8)
+    plan[1000, 3000:3500] = 0                      # a 1-pixel wall, 5 m long at 0.01 m/px
+    plan[2000:2600, 7350] = 0                      # a wall on the last column (the padded edge block)
+    small, k = plan_min_pooled(plan, max_px=2000)
+    assert k == 4 and small.shape == (1052, 1838) and max(small.shape) <= 2000
+    rows, cols = np.nonzero(small == 0)
+    assert set(rows[cols < 1800]) == {1000 // k}                     # the thin wall survives, on its row
+    assert cols[cols < 1800].min() == 3000 // k and cols[cols < 1800].max() == 3499 // k
+    assert set(cols[cols >= 1800]) == {7350 // k} and small.min() == 0
+    same, k1 = plan_min_pooled(plan[:500, :500], max_px=2000)
+    assert k1 == 1 and same.shape == (500, 500)

@@ -41,12 +41,33 @@ def add_scale_bar(ax, span_m: float) -> None:
                                   size_vertical=span_m / 200))
 
 
+PLAN_MAX_PX = 2000  # a plan is drawn at most this many pixels on its long side (a figure is ~800 px wide)
+
+
+def plan_min_pooled(plan: np.ndarray, max_px: int = PLAN_MAX_PX) -> tuple[np.ndarray, int]:
+    """``plan`` (H, W) reduced by an integer factor k so that its long side is at most ``max_px``, each output
+    pixel the minimum of its k x k block (walls are 0: a 1-pixel wall survives); returns (image, k). The edge
+    blocks are padded with white."""
+    k = max(1, -(-max(plan.shape) // max_px))
+    if k == 1:
+        return plan, 1
+    H, W = plan.shape
+    padded = np.full((-(-H // k) * k, -(-W // k) * k), 255, dtype=plan.dtype)
+    padded[:H, :W] = plan
+    return padded.reshape(padded.shape[0] // k, k, padded.shape[1] // k, k).min(axis=(1, 3)), k
+
+
 def plan_image(ax, plan: np.ndarray, resolution_m: float) -> None:
-    """A floor plan (H, W) under the axes: pixel (row, col) centre at world (col r, (H - 1 - row) r), z-up."""
+    """A floor plan (H, W) under the axes: pixel (row, col) centre at world (col r, (H - 1 - row) r), z-up.
+    Drawn min-pooled (:func:`plan_min_pooled`): a 7351 x 4206 Hilti plan colour-mapped at full size cost the
+    report 1 GB and seconds per figure."""
     H, W = plan.shape
     r = resolution_m
-    ax.imshow(plan, cmap="gray", vmin=0, vmax=255, alpha=0.45, origin="upper", zorder=0,
-              extent=(-r / 2, (W - 0.5) * r, -r / 2, (H - 0.5) * r), interpolation="nearest")
+    small, k = plan_min_pooled(plan)
+    h, w = small.shape
+    top = (H - 0.5) * r  # the first row's top edge stays where it was; the padded blocks reach below 0
+    ax.imshow(small, cmap="gray", vmin=0, vmax=255, alpha=0.45, origin="upper", zorder=0,
+              extent=(-r / 2, -r / 2 + w * k * r, top - h * k * r, top), interpolation="nearest")
 
 
 def plan_figsize(uv: np.ndarray, width_in: float = 7.0, extra_in: float = 1.2) -> tuple[float, float]:
