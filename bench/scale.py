@@ -42,16 +42,22 @@ CLOUD_STAGES = ("fuse", "export", "deliver", "evaluate")
 
 
 def tour_capture(work: Path, n: int, size: str, plan: Path, seed: int) -> Path:
-    """A tour of about ``n`` panoramas, synthesised once (an existing capture is reused)."""
+    """A tour of about ``n`` panoramas (covering the plan up to 8 times), synthesised once (reused after)."""
     from rigor.synthetic.capture_writer import synthesize_capture
+    from rigor.synthetic.tours import tour_walk
+    from rigor.synthetic.floorplan import floorplan_world_params
 
     out = work / "captures" / f"tour-{n}@{size}"
     if (out / "capture.json").exists():
         return out
     w, h = (int(x) for x in size.split("x"))
     t0 = time.perf_counter()
+    tour = tour_walk(plan, 0.01, n * SPACING_M, 3.0, n // 500, seed, max_rounds=8)
+    params = {**floorplan_world_params(plan, 0.01, tour.walk.T_world_pano[:, :3, 3], people=0, seed=seed),
+              "tour": tour.params}
     synthesize_capture(out, world="floorplan", walk="tour", floorplan=plan, floorplan_resolution_m=0.01,
-                       length_m=n * SPACING_M, revisits=n // 500, size=(w, h), seed=seed, gt_vis_width=64)
+                       length_m=n * SPACING_M, revisits=n // 500, size=(w, h), seed=seed, gt_vis_width=64,
+                       walk_and_world=(tour.walk, params))
     print(f"synthesised {out} in {time.perf_counter() - t0:.0f} s", flush=True)
     return out
 

@@ -63,9 +63,10 @@ class Route:
 
 def tour_walk(plan: str | Path, resolution_m: float, length_m: float, rate_hz: float = 3.0, revisits: int = 0,
               seed: int = 0, clearance_m: float = 0.7, camera_height_m: float = LOOP_CAMERA_HEIGHT_M,
-              grid_m: float = 0.2) -> Tour:
+              grid_m: float = 0.2, max_rounds: int = MAX_ROUNDS) -> Tour:
     """A tour of ``length_m`` metres through the plan PNG (``resolution_m`` m/px), sampled at ``rate_hz``,
-    with ``revisits`` returns to earlier places at another heading (module docstring). Timestamps from 0 s.
+    with ``revisits`` returns to earlier places at another heading (module docstring), covering the plan at
+    most ``max_rounds`` times (a 30-minute walk covers a Hilti floor 5-6 times). Timestamps from 0 s.
     Raises :class:`TourError` on arguments or plans that cannot give such a tour."""
     if not (np.isfinite(length_m) and length_m > 0) or not rate_hz > 0 or int(revisits) != revisits \
             or revisits < 0:
@@ -77,7 +78,7 @@ def tour_walk(plan: str | Path, resolution_m: float, length_m: float, rate_hz: f
     space = walkable_space(plan, resolution_m, clearance_m, grid_m)
     for attempt in range(ATTEMPTS):
         rng = np.random.default_rng([int(seed), 17, attempt])
-        route = plan_route(space, float(length_m), int(revisits), rng)
+        route = plan_route(space, float(length_m), int(revisits), rng, max_rounds)
         base, sway, at_place = smooth_route(space, space.xy[route.places], clearance_m, rng)
         v0 = float(rng.uniform(*WALK_SPEED_RANGE_MPS))
         t, heading = time_along(base, v0, rng)
@@ -96,7 +97,8 @@ def tour_walk(plan: str | Path, resolution_m: float, length_m: float, rate_hz: f
     return Tour(walk, pairs, params)
 
 
-def plan_route(space: WalkableSpace, length_m: float, revisits: int, rng: np.random.Generator) -> Route:
+def plan_route(space: WalkableSpace, length_m: float, revisits: int, rng: np.random.Generator,
+               max_rounds: int = MAX_ROUNDS) -> Route:
     """Places of an exploring route with revisits, a little longer than ``length_m`` (smoothing shortens)."""
     goal = 1.1 * length_m + 10.0
     span = max(0.0, length_m - REVISIT_GAP_M - REVISIT_TAIL_M)
@@ -118,8 +120,8 @@ def plan_route(space: WalkableSpace, length_m: float, revisits: int, rng: np.ran
             target = _explore_target(space, visited, cost, places, rng)
             if target is None:
                 rounds += 1
-                if rounds >= MAX_ROUNDS:
-                    raise TourError(f"the plan's walkable space is covered {MAX_ROUNDS} times after "
+                if rounds >= max_rounds:
+                    raise TourError(f"the plan's walkable space is covered {max_rounds} times after "
                                     f"{arc[-1]:.0f} m of a {length_m:.0f} m tour: ask for a shorter --length-m "
                                     "or a bigger plan")
                 visited[:] = False
