@@ -114,3 +114,22 @@ def test_truncated_chunk_of_a_prediction_is_detected_and_recomputed(reference, t
     assert any((out / "artifacts" / ".quarantine").iterdir()), "the bad artifact is kept aside"
     assert_same_outputs(reference, out)
     only(out, "reused", ("render", "align", "fuse", "evaluate"))
+
+
+def test_three_kills_at_random_points_of_the_flow_then_rerun(reference, tmp_path):
+    """bench/resume_scale.py (issue 13 part 7) at test size: SIGKILL at three seeded random points of the
+    publishing (any stage, not only predictions), then the run to the end: every output but the report
+    byte-identical, every completion marker seen at a kill unchanged, every such unit reused."""
+    bench = Path(__file__).resolve().parents[2] / "bench" / "resume_scale.py"
+    env = {**os.environ, "PREFECT_HOME": str(tmp_path / "prefect-home")}
+    done = subprocess.run([sys.executable, str(bench), "--capture", str(loop_capture()), "--reference",
+                           str(reference), "--work", str(tmp_path / "work"), "--kills", "3", "--seed", "1"],
+                          env=env, capture_output=True, text=True, timeout=3 * RUN_TIMEOUT_S)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    result = json.loads((tmp_path / "work" / "resume.json").read_text())
+    assert [a["killed"] for a in result["attempts"]] == [True, True, True, False]
+    kills = [a["kill_at"] for a in result["attempts"][:3]]
+    assert kills == sorted(kills) and kills[0] < result["artifacts_total"]
+    assert result["markers_rewritten"] == [] and result["units_recomputed"] == []
+    assert result["outputs_differ"] == [] and "reconstruction.ply" in result["outputs_compared"]
+    assert 0 < result["final_units"]["reused"] and result["published_at_last_kill"] >= kills[-1]
