@@ -11,7 +11,8 @@ synthesised once into ``DIR/captures/tour-N@WxH`` (GT visibility cast at 64 px: 
 measured). Each mode then runs ``rigor run CAPTURE --preset fast`` at the test sizes (views 128x96,
 predictions 84x56) as a child process with its own store ``DIR/runs/N-MODE/artifacts`` (``--fresh`` removes an
 old run first). While it runs, every 0.5 s the RSS of the process tree is sampled and every
-``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included). Printed
+``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included: wall
+and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed
 per run and written to ``DIR/scale.json``: wall, peak RSS of the tree and of the run process, the peak outside
 the fusion and export units (the issue's "without the output cloud") and during retrieval, units (= Prefect
 task runs in the flow) by status, store size and file count, ``rigor status`` latency (median, max) and the
@@ -21,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -70,6 +73,7 @@ class Sampler(threading.Thread):
         self.proc, self.run_dir, self.every = psutil.Process(proc.pid), run_dir, status_every_s
         self.samples: list[tuple[float, int, int]] = []  # (unix time, tree RSS, main RSS)
         self.status_s: list[float] = []
+        self.status_cpu_s: list[float] = []  # user + system CPU of each `rigor status` (the load's share aside)
         self.stop = threading.Event()
 
     def run(self) -> None:
@@ -82,9 +86,11 @@ class Sampler(threading.Thread):
             except psutil.Error:
                 pass
             if time.time() >= next_status and (self.run_dir / "run.json").exists():
-                t0 = time.perf_counter()
+                t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
                 subprocess.run([sys.executable, "-m", "rigor", "status", str(self.run_dir)], capture_output=True)
+                r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 self.status_s.append(time.perf_counter() - t0)
+                self.status_cpu_s.append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
                 next_status = time.time() + self.every
             self.stop.wait(0.5)
 
@@ -148,7 +154,9 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
             "store_gib": round(sum(p.stat().st_size for p in files) / gib, 3), "store_files": len(files),
             "status_s_median": round(statistics.median(sampler.status_s), 2) if sampler.status_s else None,
             "status_s_max": round(max(sampler.status_s), 2) if sampler.status_s else None,
-            "status_calls": len(sampler.status_s), "ate_m": ate}
+            "status_cpu_s_median": round(statistics.median(sampler.status_cpu_s), 2) if sampler.status_s else None,
+            "status_cpu_s_max": round(max(sampler.status_cpu_s), 2) if sampler.status_s else None,
+            "status_calls": len(sampler.status_s), "load_at_end": round(os.getloadavg()[0], 1), "ate_m": ate}
 
 
 def main(argv=None) -> int:
