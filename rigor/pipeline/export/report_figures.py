@@ -10,6 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
 
@@ -52,9 +53,10 @@ def plan_min_pooled(plan: np.ndarray, max_px: int = PLAN_MAX_PX) -> tuple[np.nda
     if k == 1:
         return plan, 1
     H, W = plan.shape
-    padded = np.full((-(-H // k) * k, -(-W // k) * k), 255, dtype=plan.dtype)
+    padded = np.full((-(-H // k) * k, -(-W // k) * k), 255, dtype=np.uint8)
     padded[:H, :W] = plan
-    return padded.reshape(padded.shape[0] // k, k, padded.shape[1] // k, k).min(axis=(1, 3)), k
+    block_min = cv2.erode(padded, np.ones((k, k), np.uint8), anchor=(0, 0))  # min over [r, r+k) x [c, c+k)
+    return block_min[::k, ::k].copy(), k
 
 
 def plan_image(ax, plan: np.ndarray, resolution_m: float) -> None:
