@@ -22,8 +22,12 @@ taps, the nearest-pixel lookup and the maps' 1/32 px fixed point).
 Cells where one camera is full and the other none are a plain 3-channel remap of that camera (there the
 folded blend returns that camera's pixel); cells where both are none are black; the rest (the overlap band,
 the device masks' and the fields' edges) are stitched as the folded path does (image + weight channel,
-trust, ``cv2.blendLinear``). Cells are grouped into bands of ``BAND_ROWS`` cell rows and, per band, runs of
-columns of one class; a band's column takes a class only when all its cells have it, else it is blended.
+trust, ``cv2.blendLinear``; the trust only upsampled over cell columns with a corner not at 1, the fields'
+rims). Cells are grouped into bands of ``BAND_ROWS`` cell rows and, per band, runs of columns of one class; a
+band's column takes a class only when all its cells have it, else it is blended, and a copied or black run of
+at most ``MERGE_GAP_CELLS`` columns between two blended runs is blended too (the same pixels: there the other
+camera's weights are 0; at the full Hilti size it saves about 100 of 280 runs per frame, each five or six
+OpenCV calls, for 1.2 % more blended pixels).
 The output equals the folded path's up to rounding (at most 1 / 255: the sub-block upsampling, and both blend
 weights divided by their common scale).
 """
@@ -40,6 +44,7 @@ from rigor.method.stitch_folded import FoldedStitch, build_folded, coarse_maps
 
 BAND_ROWS = 6  # coarse cell rows per band (48 px at the full Hilti size; 4 and 8 measured slower)
 MARGIN_PX = 3.0  # taps (sqrt 2) + nearest-pixel lookup (at most sqrt 2) + fixed point (1/32)
+MERGE_GAP_CELLS = 4  # a copied or black run this short between two blended runs is blended (fewer calls)
 COPY0, COPY1, BLACK, BLEND = 0, 1, 2, 3
 
 
@@ -72,19 +77,23 @@ def build_regions(calib: RigCalibration, cfg: StitchConfig, masks: tuple = (None
     return RegionStitch(fs, dists)
 
 
-def _lookups(dists: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``dists`` (h, w, 2) float32 at the nearest pixel of the coarse map ``uv`` (..., 2) float32: (clear,
-    absent), 0 outside the image (no claim made there; an untrusted sample is at -10, outside)."""
-    got = cv2.remap(dists, uv, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    return got[..., 0], got[..., 1]
+def _lookups(dists: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """``dists`` (h, w, 2) float32 at the nearest pixel of the coarse map ``uv`` (..., 2) float32: (..., 2)
+    (clear, absent), 0 outside the image (no claim made there; an untrusted sample is at -10, outside)."""
+    return cv2.remap(dists, uv, None, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+_K2 = np.ones((2, 2), np.uint8)
 
 
 def _cell_min4(a: np.ndarray) -> np.ndarray:
-    return np.minimum(np.minimum(a[:-1, :-1], a[:-1, 1:]), np.minimum(a[1:, :-1], a[1:, 1:]))
+    """Per cell (h - 1, w - 1): the least of its four corners of ``a`` (h, w) (a 2x2 erosion, cropped)."""
+    return cv2.erode(a, _K2, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[:-1, :-1]
 
 
 def _cell_max4(a: np.ndarray) -> np.ndarray:
-    return np.maximum(np.maximum(a[:-1, :-1], a[:-1, 1:]), np.maximum(a[1:, :-1], a[1:, 1:]))
+    """Per cell (h - 1, w - 1): the greatest of its four corners of ``a`` (h, w) (a 2x2 dilation, cropped)."""
+    return cv2.dilate(a, _K2, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[:-1, :-1]
 
 
 def classify_cells(rs: RegionStitch, coarse) -> np.ndarray:
@@ -94,10 +103,10 @@ def classify_cells(rs: RegionStitch, coarse) -> np.ndarray:
     for (uv, trust), dists in zip(coarse, rs.dists):
         t = (trust > 0).astype(np.uint8)
         all4, any4 = _cell_min4(t) > 0, _cell_max4(t) > 0
-        u, v = uv[..., 0], uv[..., 1]
-        du, dv = _cell_max4(u) - _cell_min4(u), _cell_max4(v) - _cell_min4(v)
-        d = np.sqrt(du * du + dv * dv) + np.float32(MARGIN_PX)
-        c, a = (_cell_max4(x) for x in _lookups(dists, uv))
+        span = _cell_max4(uv) - _cell_min4(uv)  # (du, dv) per cell: its corners' bounding box
+        d = cv2.magnitude(span[..., 0], span[..., 1]) + np.float32(MARGIN_PX)
+        ca = _cell_max4(_lookups(dists, uv))
+        c, a = ca[..., 0], ca[..., 1]
         full.append(all4 & (c >= d))
         none.append(~any4 | (all4 & (a >= d)))
     cls = np.full(full[0].shape, BLEND, np.int8)
@@ -122,10 +131,16 @@ def _runs(mask_or_cls: np.ndarray) -> list[tuple[int, int, int]]:
 
 
 def band_columns(cls: np.ndarray, i0: int) -> np.ndarray:
-    """The class of each cell column of the band of cell rows i0 .. i0 + BAND_ROWS (BLEND where its cells
-    disagree)."""
+    """The class of each cell column of the band of cell rows i0 .. i0 + BAND_ROWS: BLEND where its cells
+    disagree, and over a copied or black run of at most MERGE_GAP_CELLS columns between two blended runs
+    (there the blend gives the same pixels: the other camera's weights are 0, both in a black cell)."""
     band = cls[i0:i0 + BAND_ROWS]
-    return np.where((band == band[0]).all(axis=0), band[0], BLEND)
+    col = np.where((band == band[0]).all(axis=0), band[0], BLEND)
+    runs = _runs(col)
+    for (before, _, _), (kind, a, b), (after, _, _) in zip(runs, runs[1:], runs[2:]):
+        if kind != BLEND and before == BLEND and after == BLEND and b - a <= MERGE_GAP_CELLS:
+            col[a:b] = BLEND
+    return col
 
 
 def _sub_upsample(a: np.ndarray, step: int, I0: int, I1: int, J0: int, J1: int, rows: slice, cols: slice):
@@ -147,6 +162,8 @@ class _Band:
         n = self.rows.stop - self.rows.start
         self.maps = [(m1[:n], m2[:n]) for m1, m2 in bufs]
         self.trust = trust
+        corner = [(t[I0:I1 + 1] != 1).any(axis=0) for t in trust]  # per corner column: a trust not 1
+        self.off = [c[:-1] | c[1:] for c in corner]  # per cell column (its corner columns j, j + 1)
 
     def cols(self, J0: int, J1: int) -> slice:
         return slice(self.edges[1][J0], self.edges[1][J1])
@@ -166,14 +183,18 @@ class _Band:
 
     def weight(self, k: int, r: np.ndarray, J0: int, J1: int, cols: slice) -> np.ndarray:
         """Camera k's blend weight over a run: its remapped weight channel times the upsampled trust, both
-        cameras' weights over the folded path's common scale c (the blend is scale-free)."""
-        trust = self.trust[k]
-        sub = trust[self.I0:self.I1 + 1, J0:J1 + 1]
-        if sub.min() == sub.max():  # the usual case: trusted at every corner
-            w = r[..., 3].astype(np.float32)
-            return w if sub.flat[0] == 1 else w * sub.flat[0]
-        t = _sub_upsample(trust, self.rs.fs.step, self.I0, self.I1, J0, J1, self.rows, cols)
-        return cv2.multiply(cv2.extractChannel(r, 3), t, dtype=cv2.CV_32F)
+        cameras' weights over the folded path's common scale c (the blend is scale-free). The trust is
+        upsampled only over the cell columns with a corner not at 1 (the fields' rims; elsewhere it is 1)."""
+        w = r[..., 3].astype(np.float32)
+        off = self.off[k][J0:J1]
+        if off.any():
+            x0 = cols.start
+            for on, a, b in _runs(off):
+                if on:
+                    c = self.cols(J0 + a, J0 + b)
+                    t = _sub_upsample(self.trust[k], self.rs.fs.step, self.I0, self.I1, J0 + a, J0 + b, self.rows, c)
+                    w[:, c.start - x0:c.stop - x0] *= t
+        return w
 
 
 def stitch_regions(rs: RegionStitch, img0: np.ndarray, img1: np.ndarray, R_S_P: np.ndarray,

@@ -9,8 +9,9 @@ from rigor.geometry.so3 import rot_x, rot_y, rot_z
 from rigor.method.level import levelling_rotation, rotate_equirect
 from rigor.method.stitch import R_S_CAM0, build_maps, stitch
 from rigor.method.stitch_folded import _upsample, coarse_maps, stitch_levelled
-from rigor.method.stitch_regions import (BLACK, BLEND, COPY0, COPY1, _edges, band_columns, build_regions,
-                                         classify_cells, stitch_regions)
+from rigor.method.stitch_regions import (BAND_ROWS, BLACK, BLEND, COPY0, COPY1, MERGE_GAP_CELLS, _cell_max4,
+                                         _cell_min4, _edges, band_columns, build_regions, classify_cells,
+                                         stitch_regions)
 from tests.bag_helpers import toy_rig
 
 CFG8 = StitchConfig(width_px=512, coarse_step_deg=5.625)  # 8 px coarse cells, the full-size default's step
@@ -129,3 +130,23 @@ def test_an_eucm_rig_with_uncovered_cells():
     assert len(black) > 0.01 * cls.size
     for i, j in black[::7]:
         assert got[ys[i]:ys[i + 1], xs[j]:xs[j + 1]].max() == 0
+
+
+def test_cell_corner_min_and_max_are_the_four_corners():
+    # the 2x2 erosion / dilation (cropped) against the four shifted corner arrays, one and two channels
+    a = np.random.default_rng(3).normal(size=(7, 9, 2)).astype(np.float32)
+    for x in (a, np.ascontiguousarray(a[..., 0]), (a[..., 1] > 0).astype(np.uint8)):
+        corners = np.stack([x[:-1, :-1], x[:-1, 1:], x[1:, :-1], x[1:, 1:]])
+        np.testing.assert_array_equal(_cell_min4(x), corners.min(axis=0))
+        np.testing.assert_array_equal(_cell_max4(x), corners.max(axis=0))
+
+
+def test_band_columns_blend_short_gaps_between_blended_runs_only():
+    g = MERGE_GAP_CELLS
+    row = [COPY1] * 3 + [BLEND] * 2 + [COPY0] * g + [BLEND] + [COPY0] * (g + 1) + [BLEND] + [BLACK] * 2 + [COPY1] * 2
+    cls = np.tile(np.array(row, np.int8), (BAND_ROWS, 1))
+    cls[1, -1] = COPY0  # one cell of the last column disagrees: that column is blended
+    want = list(row)
+    want[5:5 + g] = [BLEND] * g  # the short copied run between two blended ones
+    want[-1] = BLEND
+    assert band_columns(cls, 0).tolist() == want  # the longer run, the edge runs and the black run before a copy stay
