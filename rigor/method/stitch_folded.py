@@ -113,19 +113,17 @@ def coarse_maps(fs: FoldedStitch, R_S_P: np.ndarray) -> list[tuple[np.ndarray, n
     """Per camera the coarse map (hc+2, wc+2, 2) float32 (fisheye u, v; -10 where untrusted) and its trust
     times the weight scale (hc+2, wc+2) float32 in {0, c}, for the levelling rotation ``R_S_P`` (3, 3)
     (P -> S)."""
-    flat = fs.d_P.reshape(-1, 3)  # one 2-D product (a stacked one is looped in numpy)
-    d_cam0 = flat @ (R_S_CAM0 @ np.asarray(R_S_P, dtype=np.float64)).T  # R_cam0_S = R_S_cam0
+    R_cam0_P = R_S_CAM0 @ np.asarray(R_S_P, dtype=np.float64)  # R_cam0_S = R_S_cam0
+    d_cam0 = cv2.transform(fs.d_P, R_cam0_P)  # one SIMD pass over the 3-channel grid
     T = fs.T_cam1_cam0
-    X1 = ((fs.radius_m * d_cam0) @ T[:3, :3].T + T[:3, 3]).reshape(fs.d_P.shape)
-    d_cam0 = d_cam0.reshape(fs.d_P.shape)
+    X1 = cv2.transform(d_cam0, np.hstack([fs.radius_m * T[:3, :3], T[:3, 3:]]))  # T_cam1_cam0 (r d_cam0)
     out = []
     kernel = np.ones((3, 3), np.uint8)
     for lens, X, c in zip(fs.lenses, (d_cam0, X1), fs.c):
         u, v, theta = project(lens, X)
         good = np.isfinite(u) & np.isfinite(v) & (theta <= np.radians(fs.fov_deg / 2 + TRUST_MARGIN_DEG))
-        trust = cv2.erode(good.astype(np.uint8), kernel, borderType=cv2.BORDER_REPLICATE).astype(np.float32)
-        uv = np.empty(good.shape + (2,), np.float32)
-        uv[..., 0], uv[..., 1] = u, v
+        trust = cv2.erode(good.view(np.uint8), kernel, borderType=cv2.BORDER_REPLICATE).astype(np.float32)
+        uv = cv2.merge([u.astype(np.float32), v.astype(np.float32)])
         uv[~good] = -10.0
         out.append((uv, trust * np.float32(c)))
     return out
