@@ -158,11 +158,10 @@ def encode_png(rgb: np.ndarray) -> bytes:
 
 def decode_image_bytes(data: bytes) -> np.ndarray | None:
     """A compressed image message's payload (JPEG, PNG) -> (H, W, 3) RGB uint8, None when it does not decode."""
-    try:
-        bgr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    try:  # the decoder writes RGB itself (OpenCV >= 4.10): no BGR -> RGB pass over the image
+        return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
     except cv2.error:
         return None
-    return None if bgr is None else cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
 
 def encode_jpeg(rgb: np.ndarray, quality: int = 90) -> np.ndarray:

@@ -5,7 +5,7 @@ import pytest
 from PIL import Image
 
 from rigor.errors import CaptureError
-from rigor.io.images import image_size, read_equirect, read_image, write_image
+from rigor.io.images import decode_image_bytes, image_size, read_equirect, read_image, write_image
 
 
 @pytest.fixture
@@ -114,3 +114,18 @@ def test_png_with_trailing_padding_is_accepted(tmp_path, rgb):
     p = tmp_path / "pad.png"
     p.write_bytes(_encoded(".png", rgb) + b"\x00" * 16)
     np.testing.assert_array_equal(read_image(p)[..., ::-1], rgb)  # imencode took rgb as BGR
+
+
+def test_decode_image_bytes_gives_rgb_in_one_pass(rgb):
+    # a bag's CompressedImage payload: RGB as the decoder writes it, the same pixels as decode-BGR-then-swap
+    red = np.zeros((16, 32, 3), np.uint8)
+    red[..., 0] = 250  # RGB red
+    ok, png = cv2.imencode(".png", red[..., ::-1])
+    got = decode_image_bytes(png.tobytes())
+    np.testing.assert_array_equal(got, red)
+    ok, jpg = cv2.imencode(".jpg", rgb[..., ::-1].copy(), [cv2.IMWRITE_JPEG_QUALITY, 90])
+    want = cv2.cvtColor(cv2.imdecode(jpg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(decode_image_bytes(jpg.tobytes()), want)
+    ok, grey = cv2.imencode(".jpg", rgb[..., 0].copy())
+    assert decode_image_bytes(grey.tobytes()).shape == (16, 32, 3)
+    assert decode_image_bytes(b"not an image") is None
