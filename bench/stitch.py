@@ -89,12 +89,13 @@ def _module_at(rev: str, path: str, name: str, replace: dict[str, str]):
                          text=True).stdout
     for a, b in replace.items():
         src = src.replace(a, b)
-    f = Path(tempfile.mkdtemp(prefix="rigor-bench-")) / f"{name}.py"
-    f.write_text(src)
-    spec = importlib.util.spec_from_file_location(name, f)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
+    with tempfile.TemporaryDirectory(prefix="rigor-bench-") as tmp:  # the code is compiled at import: then gone
+        f = Path(tmp) / f"{name}.py"
+        f.write_text(src)
+        spec = importlib.util.spec_from_file_location(name, f)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod  # dataclasses look their module up
+        spec.loader.exec_module(mod)
     return mod
 
 
