@@ -13,7 +13,8 @@ predictions 84x56) as a child process with its own store ``DIR/runs/N-MODE/artif
 old run first). While it runs, every 0.5 s the RSS of the process tree is sampled and every
 ``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included: wall
 and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed
-per run and written to ``DIR/scale.json``: wall, peak RSS of the tree and of the run process, the peak outside
+per run and written to ``DIR/scale.json``: wall, CPU time (user + system of the run and the processes it
+waited for, the Prefect server among them; the `rigor status` calls taken out), peak RSS of the tree and of the run process, the peak outside
 the fusion and export units (the issue's "without the output cloud") and during retrieval, units (= Prefect
 task runs in the flow) by status, store size and file count, ``rigor status`` latency (median, max) and the
 run's ATE.
@@ -124,6 +125,7 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     cmd = [sys.executable, "-m", "rigor", "run", str(capture), "--out", str(run_dir), "--preset", "fast", *SMALL]
     cmd += [a for kv in args.set for a in ("--set", kv)] + (["--no-flow"] if mode == "direct" else [])
     log = open(run_dir.parent / f"{run_dir.name}.log", "w")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
     sampler = Sampler(proc, run_dir, args.status_every_s)
@@ -132,6 +134,8 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     wall = time.perf_counter() - t0
     sampler.stop.set()
     sampler.join()
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the run and what it waited for (the Prefect server)
+    cpu = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime - sum(sampler.status_cpu_s)
     if rc != 0:
         raise SystemExit(f"{mode} run failed (exit {rc}): see {log.name}")
     record = json.loads((run_dir / "run.json").read_text())
@@ -143,7 +147,7 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     ate = json.loads(metrics.read_text()).get("ate_rmse_m") if metrics.exists() else None
     gib = 2 ** 30
     return {"mode": mode, "panoramas": len(json.loads((capture / "capture.json").read_text())["panoramas"]),
-            "wall_s": round(wall, 1), "peak_rss_tree_gib": round(max(s[1] for s in sampler.samples) / gib, 3),
+            "wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "peak_rss_tree_gib": round(max(s[1] for s in sampler.samples) / gib, 3),
             "peak_rss_main_gib": round(max(s[2] for s in sampler.samples) / gib, 3),
             "peak_rss_without_cloud_gib": round(_peak(sampler.samples, _unit_windows(record, CLOUD_STAGES),
                                                       False) / gib, 3),
