@@ -12,12 +12,12 @@ measured). Each mode then runs ``rigor run CAPTURE --preset fast`` at the test s
 predictions 84x56) as a child process with its own store ``DIR/runs/N-MODE/artifacts`` (``--fresh`` removes an
 old run first). While it runs, every 0.5 s the RSS of the process tree is sampled and every
 ``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included: wall
-and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed
-per run and written to ``DIR/scale.json``: wall, CPU time (user + system of the run and the processes it
-waited for, the Prefect server among them; the `rigor status` calls taken out), peak RSS of the tree and of the run process, the peak outside
-the fusion and export units (the issue's "without the output cloud") and during retrieval, units (= Prefect
-task runs in the flow) by status, store size and file count, ``rigor status`` latency (median, max) and the
-run's ATE.
+and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed per run and
+written to ``DIR/scale.json``: wall; CPU time (user + system of the run and the processes it waited for, the
+Prefect server among them; the ``rigor status`` calls taken out); peak RSS of the tree and of the run
+process, the peak outside the fusion and evaluation units (the issue's "without the output cloud") and
+during retrieval; units by status and (flow) the Prefect task runs of the flow run in
+``$PREFECT_HOME/prefect.db``; store size and file count; ``rigor status`` latency (median, max); the ATE.
 """
 from __future__ import annotations
 
@@ -121,6 +121,26 @@ def _peak_stages(samples, record: dict) -> list[str]:
     return sorted(stages) or (["after the units"] if t_peak > last else ["between units"])
 
 
+def prefect_task_runs() -> dict | None:
+    """Task runs of the latest flow run in ``$PREFECT_HOME/prefect.db`` (the embedded server's SQLite): the
+    count, the sum of their tries (retries show here) and the count per final state; None without the file."""
+    import sqlite3
+
+    db = Path(os.environ.get("PREFECT_HOME", Path.home() / ".prefect")) / "prefect.db"
+    if not db.exists():
+        return None
+    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+    try:
+        (flow_run,) = con.execute("select id from flow_run order by start_time desc limit 1").fetchone()
+        n, tries = con.execute("select count(*), sum(run_count) from task_run where flow_run_id = ?",
+                               (flow_run,)).fetchone()
+        states = dict(con.execute("select state_type, count(*) from task_run where flow_run_id = ? "
+                                  "group by state_type", (flow_run,)).fetchall())
+    finally:
+        con.close()
+    return {"task_runs": n, "tries": tries, "states": states}
+
+
 def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     cmd = [sys.executable, "-m", "rigor", "run", str(capture), "--out", str(run_dir), "--preset", "fast", *SMALL]
     cmd += [a for kv in args.set for a in ("--set", kv)] + (["--no-flow"] if mode == "direct" else [])
@@ -155,6 +175,7 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
                                                   True) / gib, 3),
             "peak_during": _peak_stages(sampler.samples, record),
             "units": len(record["units"]), "unit_status": counts,
+            "prefect": prefect_task_runs() if mode == "flow" else None,
             "store_gib": round(sum(p.stat().st_size for p in files) / gib, 3), "store_files": len(files),
             "status_s_median": round(statistics.median(sampler.status_s), 2) if sampler.status_s else None,
             "status_s_max": round(max(sampler.status_s), 2) if sampler.status_s else None,
