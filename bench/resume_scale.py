@@ -9,7 +9,8 @@ Usage::
 ``--preset fast`` at the test sizes, plus the ``--set`` given here). The run in ``DIR/run`` (its own store) is
 started ``--kills`` times and each time killed with SIGKILL (its whole process group: the embedded Prefect
 server too) once a random number of artifacts is published: seeded uniform fractions of the reference's
-total between 5 % and 90 %, sorted (and at least one more than at the last kill); then it runs to the end. Checked and printed (also ``DIR/resume.json``):
+total between 5 % and 90 %, sorted (and at least one more than at the last kill); then it runs to the end.
+Checked and printed (also ``DIR/resume.json``):
 
 - every output file of ``RUN/reconstruction`` is byte-identical in ``DIR/run/reconstruction`` (but
   ``report.html``, which holds the run's own unit timings);

@@ -167,7 +167,8 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     ate = json.loads(metrics.read_text()).get("ate_rmse_m") if metrics.exists() else None
     gib = 2 ** 30
     return {"mode": mode, "panoramas": len(json.loads((capture / "capture.json").read_text())["panoramas"]),
-            "wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "peak_rss_tree_gib": round(max(s[1] for s in sampler.samples) / gib, 3),
+            "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
+            "peak_rss_tree_gib": round(max(s[1] for s in sampler.samples) / gib, 3),
             "peak_rss_main_gib": round(max(s[2] for s in sampler.samples) / gib, 3),
             "peak_rss_without_cloud_gib": round(_peak(sampler.samples, _unit_windows(record, CLOUD_STAGES),
                                                       False) / gib, 3),
