@@ -47,3 +47,17 @@ def test_status_of_a_failed_run_exits_nonzero(tmp_path, capsys):
     assert main(["status", str(tmp_path)]) == 1
     assert "error: graph failed" in capsys.readouterr().out
     assert main(["status", str(tmp_path / "nope")]) == 2
+
+
+def test_status_imports_neither_zarr_nor_the_config_nor_other_commands():
+    """`rigor status` is polled during long runs: its parser is built alone and reading run.json needs no zarr."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from rigor.cli import _command_of, build_parser; "
+            "assert _command_of(['-v', 'status', 'x']) == 'status' and _command_of(['--help']) is None; "
+            "build_parser(_command_of(['status', 'x'])).parse_args(['status', 'x']); "
+            "from rigor.cli.status import status_report; "
+            "print(sorted(m for m in ('zarr', 'rigor.config', 'rigor.cli.run', 'cv2') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
