@@ -41,29 +41,54 @@ class StitchConfig(Section):
 
 
 class LevelConfig(Section):
-    method: Literal["window", "smoother", "complementary", "none"] = Field(
-        "smoother", description="window = offline: the accelerometer averaged over a Gaussian window of "
-        "window_sigma_s in the gyro-integrated frame (docs/bags.md); smoother = offline batch smoother of "
-        "attitude and gyro bias (gtsam, the smoother_* fields); complementary = the reference's causal "
-        "filter (tau_s, accel_gate_sigma); none = nominal rig frame only")
+    method: Literal["velocity", "window", "smoother", "complementary", "none"] = Field(
+        "velocity", description="velocity = offline smoother of attitude, velocity and IMU bias with a "
+        "walking-speed prior (gtsam, the velocity_* and smoother_* fields); window = offline: the "
+        "accelerometer averaged over a Gaussian window of window_sigma_s in the gyro-integrated frame "
+        "(docs/bags.md); smoother = offline batch smoother of attitude and gyro bias (gtsam, the smoother_* "
+        "fields); complementary = the reference's causal filter (tau_s, accel_gate_sigma); none = nominal "
+        "rig frame only")
     window_sigma_s: float = Field(5.0, gt=0, description="standard deviation (s) of the Gaussian window of "
                                   "the window method (truncated at 3 sigma)")
     tau_s: float = Field(2.0, gt=0, description="time constant of the complementary filter (method complementary)")
     accel_gate_sigma: float = Field(0.2, gt=0, description="accelerometer weight exp(-((|a|-g0)/(sigma g0))^2/2)")
     use_timeshift: bool = Field(True, description="associate IMU samples at t_cam + timeshift_cam_imu "
                                 "(the reference does not)")
-    smoother_node_dt_s: float = Field(0.5, gt=0, description="method smoother: spacing (s) of its attitude "
-                                      "nodes, each with a gravity-direction factor from the interval's mean "
-                                      "specific force")
-    smoother_bias_segment_s: float = Field(5.0, gt=0, description="method smoother: the gyro bias is constant "
-                                           "over segments of this length (s), linked by its random walk")
-    smoother_accel_sigma_mps2: float = Field(0.05, gt=0, description="method smoother: floor (m/s^2, a rig at "
-                                             "rest) of a gravity-direction factor's sigma, which also grows "
-                                             "with the interval's specific-force spread and |f| - g")
-    smoother_turn_speed_mps: float = Field(8.0, ge=0, description="method smoother: the factor's sigma also "
-                                           "grows by this speed (m/s) times the interval's mean angular rate "
-                                           "(a turn's centripetal acceleration)")
-    smoother_initial_gyro_bias_sigma_radps: float = Field(0.01, gt=0, description="method smoother: prior "
-                                                          "sigma (rad/s) of the first segment's gyro bias")
-    smoother_robust: Literal["cauchy", "huber", "none"] = Field("cauchy", description="method smoother: robust "
-                                                                "loss of the gravity-direction factors")
+    smoother_node_dt_s: float = Field(0.5, gt=0, description="methods smoother and velocity: spacing (s) of "
+                                      "the nodes, each with a gravity-direction factor from the interval's "
+                                      "mean specific force")
+    smoother_bias_segment_s: float = Field(5.0, gt=0, description="methods smoother and velocity: the IMU bias "
+                                           "is constant over segments of this length (s), linked by its random "
+                                           "walk")
+    smoother_accel_sigma_mps2: float = Field(0.05, gt=0, description="method smoother (and velocity's gravity "
+                                             "factors): floor (m/s^2, a rig at rest) of a gravity-direction "
+                                             "factor's sigma, which also grows with the interval's specific-force "
+                                             "spread and |f| - g")
+    smoother_turn_speed_mps: float = Field(8.0, ge=0, description="method smoother (and velocity's gravity "
+                                           "factors): the factor's sigma also grows by this speed (m/s) times "
+                                           "the interval's mean angular rate (a turn's centripetal acceleration)")
+    smoother_initial_gyro_bias_sigma_radps: float = Field(0.01, gt=0, description="methods smoother and "
+                                                          "velocity: prior sigma (rad/s) of the first segment's "
+                                                          "gyro bias")
+    smoother_robust: Literal["cauchy", "huber", "none"] = Field("cauchy", description="method smoother (and "
+                                                                "velocity's gravity factors): robust loss of the "
+                                                                "gravity-direction factors")
+    velocity_speed_sigma_mps: float = Field(0.4, gt=0, description="method velocity: spread (m/s) of the "
+                                            "horizontal walking speed about its one unknown mean")
+    velocity_speed_robust: Literal["huber", "cauchy"] = Field("huber", description="method velocity: robust "
+                                                              "loss of the walking-speed factors (stops, turns)")
+    velocity_horizontal_sigma_mps: float = Field(10.0, gt=0, description="method velocity: sigma (m/s) of the "
+                                                 "weak zero-mean prior on each node's horizontal velocity")
+    velocity_vertical_sigma_mps: float = Field(3.0, gt=0, description="method velocity: sigma (m/s) of the "
+                                               "zero-mean prior on each node's vertical velocity; weak, because "
+                                               "the walking bob sampled at the nodes aliases into a slow wave")
+    velocity_initial_accel_bias_sigma_mps2: float = Field(0.02, gt=0, description="method velocity: prior "
+                                                          "sigma (m/s^2) of the first segment's accelerometer "
+                                                          "bias")
+    velocity_gravity_factors: bool = Field(True, description="method velocity: also the smoother's "
+                                           "gravity-direction factors (a prior that an interval's mean "
+                                           "acceleration is small: a smooth motion stays as precise as with "
+                                           "the smoother)")
+    velocity_position_noise_mps: float = Field(0.1, gt=0, description="method velocity: position integration "
+                                               "noise density (m/s/sqrt(Hz)); positions are unused, kept loose "
+                                               "(a tight one makes the system ill-conditioned)")

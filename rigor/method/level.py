@@ -18,8 +18,9 @@ which is bounded for a person walking, so its window mean is ~ dv / (g T) (a tur
 for its whole duration averages out); the window is symmetric, so a constant gyroscope bias's drift cancels
 to first order; no accelerometer gate is needed (the walking bob averages out). Measured in docs/bags.md.
 
-Smoother method (``level.method`` "smoother", the default; offline): a batch smoother of attitude and gyro
-bias, :mod:`rigor.method.level_smoother`.
+Smoother method (``level.method`` "smoother"; offline): a batch smoother of attitude and gyro bias,
+:mod:`rigor.method.level_smoother`. Velocity method (``level.method`` "velocity", the default; offline): the
+same with velocity states, the accelerometer bias and a walking-speed prior, :mod:`rigor.method.level_velocity`.
 
 Levelling rotation (our convention, y down): with ``up = normalize(R_cam0_imu g_lp)`` in cam0 coordinates,
 ``y = -up``, ``z = normalize(e_z - (e_z . y) y)`` (cam0's optical axis made horizontal; e_x if degenerate),
@@ -39,8 +40,9 @@ from rigor.core.rig import ImuNoise
 from rigor.geometry.equirect import equirect_dirs
 from rigor.geometry.so3 import so3_exp_batch
 from rigor.method.level_smoother import smoother_gravity
+from rigor.method.level_velocity import velocity_gravity
 
-VERSION = "3"  # 3: the default level.method is the smoother
+VERSION = "4"  # 4: the default level.method is velocity
 CONFIG_SECTIONS = ("level",)
 MAX_GYRO_DT_S = 0.1
 
@@ -131,8 +133,10 @@ def window_gravity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_
 
 def gravity_at(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_idx: np.ndarray,
                cfg: LevelConfig, noise: ImuNoise | None = None) -> np.ndarray:
-    """``g_lp`` (Q, 3) by ``cfg.method`` ("window", "smoother" or "complementary"; module docstring and
-    :mod:`rigor.method.level_smoother`); ``noise`` (the calibration's IMU noise) is used by the smoother."""
+    """``g_lp`` (Q, 3) by ``cfg.method`` ("velocity", "window", "smoother" or "complementary"; module
+    docstring); ``noise`` (the calibration's IMU noise) is used by the two smoothers."""
+    if cfg.method == "velocity":
+        return velocity_gravity(t_s, accel, gyro, sample_idx, cfg, noise)
     if cfg.method == "smoother":
         return smoother_gravity(t_s, accel, gyro, sample_idx, cfg, noise)
     fn = window_gravity if cfg.method == "window" else complementary_gravity

@@ -52,17 +52,19 @@ def smoother_nodes(t_s: np.ndarray, node_dt_s: float) -> np.ndarray:
     return np.unique(np.r_[np.searchsorted(t, steps), len(t) - 1])
 
 
-def _check_stream(t: np.ndarray, cfg: LevelConfig) -> np.ndarray:
+def check_stream(t: np.ndarray, cfg: LevelConfig, method: str = "smoother") -> np.ndarray:
+    """The node sample indices (:func:`smoother_nodes`); CaptureError for a stream of fewer than ``MIN_NODES``
+    nodes (``method`` names the level.method in the message)."""
     span = float(t[-1] - t[0]) if len(t) else 0.0
     if len(t) < MIN_NODES or span < (MIN_NODES - 1) * cfg.smoother_node_dt_s:
-        raise CaptureError(f"the IMU stream spans {span:.3f} s ({len(t)} samples): level.method smoother needs "
+        raise CaptureError(f"the IMU stream spans {span:.3f} s ({len(t)} samples): level.method {method} needs "
                            f"at least {(MIN_NODES - 1) * cfg.smoother_node_dt_s:g} s ({MIN_NODES} nodes of "
                            f"level.smoother_node_dt_s = {cfg.smoother_node_dt_s:g} s); record longer or use "
                            "level.method window or complementary")
     return smoother_nodes(t, cfg.smoother_node_dt_s)
 
 
-def _initial_rotations(t: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+def initial_rotations(t: np.ndarray, gyro: np.ndarray) -> np.ndarray:
     """``R_W_imu`` (M, 3, 3): the gyro integrated once from the identity (increment k over [t_k, t_k+1] at
     omega_k, as the preintegration does)."""
     inc = so3_exp_batch(gyro[:-1] * np.diff(t)[:, None])
@@ -80,7 +82,7 @@ def _align_up(up: np.ndarray) -> np.ndarray:
     return so3_exp(ax / s * np.arctan2(s, up[2])) if s > 1e-12 else np.eye(3)
 
 
-def _robust(sigma: float, kind: str):
+def robust_model(sigma: float, kind: str):
     import gtsam
 
     base = gtsam.noiseModel.Isotropic.Sigma(2, sigma)
@@ -89,6 +91,24 @@ def _robust(sigma: float, kind: str):
     est = (gtsam.noiseModel.mEstimator.Cauchy.Create(1.0) if kind == "cauchy"
            else gtsam.noiseModel.mEstimator.Huber.Create(1.345))
     return gtsam.noiseModel.Robust.Create(est, base)
+
+
+def white_accel_var(t: np.ndarray, noise: ImuNoise) -> float:
+    """The accelerometer's white-noise variance per sample over its 3 axes (m^2/s^4)."""
+    return 3 * noise.accelerometer_noise_density ** 2 / float(np.median(np.diff(t)))
+
+
+def interval_up(acc, gyro, R0, k: int, k1: int, g0: float, cfg: LevelConfig, white_var: float):
+    """The gravity-direction measurement of samples ``k:k1`` (module docstring): the mean specific force (3,)
+    in node k's frame (``R0`` (M, 3, 3) the gyro-integrated rotations) and its sigma (rad)."""
+    fk = np.einsum("ij,njk,nk->ni", R0[k].T, R0[k:k1], acc[k:k1])  # in node k's frame
+    f = fk.mean(axis=0)
+    w = float(np.linalg.norm(gyro[k:k1].mean(axis=0)))
+    # the interval's own motion (a step, the hand): its spread less the sensor's white noise
+    rms = max(float(np.mean(np.sum((fk - f) ** 2, axis=1))) - white_var, 0.0)
+    sig = np.sqrt(cfg.smoother_accel_sigma_mps2 ** 2 + rms + (np.linalg.norm(f) - g0) ** 2
+                  + (cfg.smoother_turn_speed_mps * w) ** 2) / g0
+    return f, sig
 
 
 def _build(t, acc, gyro, nodes, R0, g0, cfg: LevelConfig, noise: ImuNoise):
@@ -109,20 +129,14 @@ def _build(t, acc, gyro, nodes, R0, g0, cfg: LevelConfig, noise: ImuNoise):
     p.setGyroscopeCovariance(np.eye(3) * noise.gyroscope_noise_density ** 2)
     up = gtsam.Unit3(np.array([0.0, 0.0, 1.0]))
     dt = np.diff(t)
-    white_var = 3 * noise.accelerometer_noise_density ** 2 / float(np.median(dt))  # per sample, 3 axes
+    white_var = white_accel_var(t, noise)
     for n, k in enumerate(nodes):
         init.insert(RK(n), gtsam.Rot3(R0[k]))
         if n == len(nodes) - 1:
             break
         k1 = nodes[n + 1]
-        fk = np.einsum("ij,njk,nk->ni", R0[k].T, R0[k:k1], acc[k:k1])  # in node k's frame
-        f = fk.mean(axis=0)
-        w = float(np.linalg.norm(gyro[k:k1].mean(axis=0)))
-        # the interval's own motion (a step, the hand): its spread less the sensor's white noise
-        rms = max(float(np.mean(np.sum((fk - f) ** 2, axis=1))) - white_var, 0.0)
-        sig = np.sqrt(cfg.smoother_accel_sigma_mps2 ** 2 + rms + (np.linalg.norm(f) - g0) ** 2
-                      + (cfg.smoother_turn_speed_mps * w) ** 2) / g0
-        graph.add(gtsam.AttitudeFactorRot3(RK(n), up, _robust(sig, cfg.smoother_robust), gtsam.Unit3(f)))
+        f, sig = interval_up(acc, gyro, R0, k, k1, g0, cfg, white_var)
+        graph.add(gtsam.AttitudeFactorRot3(RK(n), up, robust_model(sig, cfg.smoother_robust), gtsam.Unit3(f)))
         pim = gtsam.PreintegratedAhrsMeasurements(p, np.zeros(3))
         for j in range(k, k1):
             pim.integrateMeasurement(gyro[j], dt[j])
@@ -142,7 +156,7 @@ def smooth_attitude(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: L
 
     t = np.asarray(t_s, dtype=np.float64)
     acc, w = np.asarray(accel, dtype=np.float64), np.asarray(gyro, dtype=np.float64)
-    nodes = _check_stream(t, cfg)
+    nodes = check_stream(t, cfg)
     if noise is None:
         log.info("level smoother: no IMU noise in the calibration; using the Hilti rig's kalibr_imu_chain values")
         noise = DEFAULT_NOISE
@@ -150,7 +164,7 @@ def smooth_attitude(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: L
     bias = np.zeros((len(nodes), 3))
     for _ in range(PASSES):  # pass 2: the in-interval rotations of the measurements with the bias removed
         per_sample = bias[np.clip(np.searchsorted(nodes, np.arange(len(t)), side="right") - 1, 0, None)]
-        R0 = _initial_rotations(t, w - per_sample)
+        R0 = initial_rotations(t, w - per_sample)
         mean_f = np.einsum("nij,nj->i", R0, acc)
         R0 = _align_up(mean_f / np.linalg.norm(mean_f)) @ R0
         graph, init, seg = _build(t, acc, w, nodes, R0, g0, cfg, noise)
@@ -168,13 +182,20 @@ def smoother_gravity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sampl
     w = np.asarray(gyro, dtype=np.float64)
     nodes, R, bias = smooth_attitude(t, accel, w, cfg, noise)
     g0 = float(np.median(np.linalg.norm(np.asarray(accel, dtype=np.float64), axis=1)))
+    return gravity_from_nodes(t, w, nodes, R, bias, sample_idx) * g0
+
+
+def gravity_from_nodes(t: np.ndarray, gyro: np.ndarray, nodes: np.ndarray, R_nav_imu: np.ndarray,
+                       bias: np.ndarray, sample_idx: np.ndarray) -> np.ndarray:
+    """Unit up (Q, 3) in the IMU frame at the samples ``sample_idx``: the node at or before each, ``R_nav_imu``
+    (N, 3, 3) at ``nodes`` (N,), carried to the sample by the gyro (M, 3) rad/s less the node's ``bias`` (N, 3)."""
     out = np.empty((len(sample_idx), 3))
     for q, i in enumerate(np.asarray(sample_idx, dtype=np.int64)):
         n = max(0, int(np.searchsorted(nodes, i, side="right")) - 1)
-        Rn = R[n]
+        Rn = R_nav_imu[n]
         if i > nodes[n]:
-            inc = so3_exp_batch((w[nodes[n]:i] - bias[n]) * np.diff(t[nodes[n]:i + 1])[:, None])
+            inc = so3_exp_batch((gyro[nodes[n]:i] - bias[n]) * np.diff(t[nodes[n]:i + 1])[:, None])
             for r in inc:
                 Rn = Rn @ r
-        out[q] = Rn[2] * g0  # R_nav_imu^T e_z: up in the IMU frame
+        out[q] = Rn[2]  # R_nav_imu^T e_z: up in the IMU frame
     return out

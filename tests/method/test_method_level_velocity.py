@@ -1,0 +1,101 @@
+"""level.method velocity (rigor.method.level_velocity) on IMU streams only: a rig at rest, the Hilti floor-1
+walk of the README's bag (its sustained accelerations bias the attitude-only smoother), a too-short stream."""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rigor.config.capture_in import LevelConfig
+from rigor.errors import CaptureError
+from rigor.geometry.so3 import rot_x, rot_z
+from rigor.method.level import gravity_at, nearest_sample
+from rigor.method.level_smoother import DEFAULT_NOISE
+from rigor.method.level_velocity import smooth_velocity, velocity_gravity, velocity_nodes
+from rigor.synthetic.handheld import HandheldMotion, synthesize_imu
+from rigor.synthetic.trajectories import Walk, tum_walk
+
+G = 9.81
+RATE_HZ = 200.0
+NOISE = replace(DEFAULT_NOISE, update_rate_hz=RATE_HZ)
+CFG = LevelConfig(method="velocity")
+WALK = Path(__file__).resolve().parents[3] / "shared/data/hilti/groundtruth/floor_1_2025-05-05_run_1.txt"
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
+
+
+def test_velocity_smoother_levels_a_resting_rig_and_finds_it_still():
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 12.0, 1.0 / RATE_HZ)
+    R_nav_imu = rot_x(np.radians(-9.0)) @ rot_z(np.radians(20.0))
+    up = R_nav_imu.T @ np.array([0.0, 0.0, 1.0])
+    acc = up * G + rng.normal(size=(len(t), 3)) * NOISE.accelerometer_noise_density * np.sqrt(RATE_HZ)
+    white = NOISE.gyroscope_noise_density * np.sqrt(RATE_HZ)
+    gyro = np.array([2e-3, -1e-3, 0.0]) + rng.normal(size=(len(t), 3)) * white
+    sol = smooth_velocity(t, acc, gyro, CFG, NOISE)
+    assert np.max(_angle_deg(sol["R_nav_imu"][:, 2], up)) < 0.1
+    assert np.max(np.linalg.norm(sol["v_nav"], axis=1)) < 0.05  # m/s: at rest
+    assert abs(float(sol["g0"][0]) - G) < 0.01
+    g = velocity_gravity(t, acc, gyro, np.array([0, len(t) // 2, len(t) - 1]), CFG, NOISE)
+    assert np.max(_angle_deg(g, up)) < 0.1
+
+
+@pytest.fixture(scope="module")
+def floor1_walk():
+    """The README bag's motion: the floor-1 GT walk's first 30 s with the hand of seed 0 (as
+    rigor.synthetic.bag_writer makes it), the IMU at 200 Hz, frames at 3 Hz with their true up (IMU frame)."""
+    if not WALK.is_file():
+        pytest.skip(f"Hilti ground truth not found at {WALK} (shared data of the project)")
+    walk = tum_walk(WALK, 3.0, int(np.ceil(31.5 * 3.0)) + 1)
+    motion = HandheldMotion(Walk(walk.timestamps_s - walk.timestamps_s[0], walk.T_world_pano), seed=0)
+    t = np.arange(0.1, 31.1, 1.0 / RATE_HZ)
+    tf = np.arange(1.1, 31.0, 1.0 / 3.0)
+    up = motion.T_world_cam0(tf)[:, :3, :3].transpose(0, 2, 1) @ np.array([0.0, 0.0, 1.0])
+    return motion, t, nearest_sample(t, tf), up
+
+
+def _medians(floor1_walk, noise_seed):
+    motion, t, idx, up = floor1_walk
+    acc, gyro = synthesize_imu(motion, np.eye(4), t, None if noise_seed is None else NOISE, seed=noise_seed or 0)
+    return tuple(float(np.median(_angle_deg(gravity_at(t, acc, gyro, idx, LevelConfig(method=m), NOISE), up)))
+                 for m in ("velocity", "smoother"))
+
+
+def test_velocity_states_absorb_the_walks_sustained_accelerations(floor1_walk):
+    """The attitude-only smoother reads the walk's speed changes and its U-turn as tilt, also with an exact
+    IMU; velocity states with the speed prior do not (measured: exact IMU 0.30 deg against 0.41 deg median;
+    Kalibr noise seeds 0-3: 0.38 / 0.32 / 0.29 / 0.37 against 0.40 / 0.50 / 0.65 / 0.43)."""
+    vel, old = _medians(floor1_walk, None)
+    assert old > 0.38 and vel < 0.8 * old
+    noisy = np.array([_medians(floor1_walk, s) for s in range(4)])
+    assert np.all(noisy[:, 0] < noisy[:, 1] + 0.02)  # never worse by more than 0.02 deg
+    assert noisy[:, 0].mean() < 0.8 * noisy[:, 1].mean() and noisy[:, 0].mean() < 0.36
+
+
+def test_velocity_nodes_merge_a_short_last_interval():
+    t = np.arange(0.0, 2.05, 0.01)  # nodes every 0.5 s and a 0.05 s tail
+    nodes = velocity_nodes(t, 0.5)
+    assert nodes[-1] == len(t) - 1
+    assert np.min(np.diff(t[nodes])) >= 0.25
+
+
+def test_velocity_refuses_a_too_short_imu_stream_with_what_to_do():
+    t = np.arange(0.0, 0.7, 1.0 / RATE_HZ)
+    acc = np.tile([0.0, 0.0, G], (len(t), 1))
+    with pytest.raises(CaptureError, match=r"spans 0\.69\d s .*level\.method velocity needs at least 1 s.*"
+                                           r"level\.method window or complementary"):
+        velocity_gravity(t, acc, 0 * acc, np.array([0]), CFG)
+
+
+def test_gravity_at_dispatches_to_the_velocity_smoother_the_default():
+    t = np.arange(0.0, 3.0, 1.0 / RATE_HZ)
+    up = rot_x(np.radians(5.0)).T @ np.array([0.0, 0.0, 1.0])
+    acc = np.tile(up * G, (len(t), 1))
+    i = np.array([0, len(t) - 1])
+    np.testing.assert_allclose(gravity_at(t, acc, 0 * acc, i, LevelConfig(), NOISE),
+                               velocity_gravity(t, acc, 0 * acc, i, CFG, NOISE))
+    assert LevelConfig().method == "velocity"  # the default (docs/bags.md: better on both README bags)
