@@ -9,8 +9,8 @@ cam0; the stitched panorama vs the equirect ray-cast directly at cam0's centre w
 (``levelling_rotation`` of the true up), compared where the stitch covers a pixel.
 
 Usage: ``python bench/bag_quality.py --calib CAMCHAIN [--plan PNG --walk TUM [--duration-s 20] [--scale 0.25] [--width 512]
-[--cam-rate-hz 10] [--imu-rate-hz 1000] [--methods window smoother complementary] [--tau-s 2] [--remap folded two_pass]
-[--seed 0] [--work DIR] [--reuse-bag]]``.
+[--cam-rate-hz 10] [--imu-rate-hz 1000] [--methods velocity smoother window complementary] [--tau-s 2]
+[--remap folded two_pass] [--seed 0] [--work DIR] [--reuse-bag]]``.
 """
 from __future__ import annotations
 
@@ -87,7 +87,7 @@ def main() -> None:
     ap.add_argument("--cam-rate-hz", type=float, default=10.0)
     ap.add_argument("--imu-rate-hz", type=float, default=1000.0)
     ap.add_argument("--tau-s", type=float, nargs="+", default=[2.0], help="complementary filter time constants")
-    ap.add_argument("--methods", nargs="+", default=["window", "smoother", "complementary"],
+    ap.add_argument("--methods", nargs="+", default=["velocity", "smoother", "window", "complementary"],
                     help="level.method values")
     ap.add_argument("--remap", nargs="+", default=["folded", "two_pass"], help="stitch.levelling_remap values "
                     "(stitch agreement of each, with the first method's levelling)")
