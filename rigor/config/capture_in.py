@@ -75,6 +75,9 @@ class LevelConfig(Section):
                                                                 "gravity-direction factors")
     velocity_speed_sigma_mps: float = Field(0.4, gt=0, description="method velocity: spread (m/s) of the "
                                             "horizontal walking speed about its one unknown mean")
+    velocity_speed_turn_sigma_m: float = Field(0.5, ge=0, description="method velocity: the speed factor's "
+                                               "sigma grows by this length (m) times the interval's mean turn "
+                                               "rate (rad/s): people slow down in a turn")
     velocity_speed_robust: Literal["huber", "cauchy"] = Field("huber", description="method velocity: robust "
                                                               "loss of the walking-speed factors (stops, turns)")
     velocity_horizontal_sigma_mps: float = Field(10.0, gt=0, description="method velocity: sigma (m/s) of the "

@@ -18,11 +18,15 @@ into the one before), each a pose ``X`` (attitude ``R_nav_imu``, nav z up; posit
   conditioned);
 - ``BetweenFactorConstantBias`` between bias segments (Kalibr's random walks times sqrt(T_seg)); a prior on
   the first: zero, ``velocity_initial_accel_bias_sigma_mps2`` and ``smoother_initial_gyro_bias_sigma_radps``;
-- per node a zero-mean velocity prior, ``velocity_horizontal_sigma_mps`` (weak) across and
-  ``velocity_vertical_sigma_mps`` up (a floor);
+- per node a weak zero-mean velocity prior, ``velocity_horizontal_sigma_mps`` across and
+  ``velocity_vertical_sigma_mps`` up (weak too: the walking bob sampled every 0.5 s aliases into a slow
+  wave of vertical velocity that a tight prior reads as tilt);
+- per interval the smoother's gravity-direction factor (``velocity_gravity_factors``): a prior that the
+  interval's mean acceleration is small, which keeps a smooth motion as precise as with the smoother;
 - per node the walking-speed factor ``sqrt(vx^2 + vy^2 + eps^2) - s`` (eps = ``SPEED_EPS_MPS``), sigma
-  ``velocity_speed_sigma_mps`` under a Huber loss (a stop, a turn on the spot), ``s`` one unknown speed for
-  the whole stream: a person walks at a roughly steady pace;
+  ``velocity_speed_sigma_mps + velocity_speed_turn_sigma_m |omega|`` (``|omega|`` the interval's mean gyro
+  rate: people slow down in a turn) under a Huber loss (``velocity_speed_robust``; a stop), ``s`` one unknown
+  speed for the whole stream: a person walks at a roughly steady pace;
 - a prior on the first pose: position zero (the gauge), attitude the smoother's with 1 rad (heading).
 
 Solved in three steps: the attitude smoother (:mod:`rigor.method.level_smoother`) for the attitudes and the
@@ -67,6 +71,12 @@ def nav_gravity(acc: np.ndarray, R_W: np.ndarray, nodes: np.ndarray, R: np.ndarr
     R_nav = R[own] @ np.swapaxes(R_W[k0], 1, 2) @ R_W  # R_nav_imu at node n, then the gyro from node to sample
     span = slice(int(nodes[0]), int(nodes[-1]))
     return float(np.linalg.norm(np.einsum("nij,nj->i", R_nav[span], acc[span])) / (nodes[-1] - nodes[0]))
+
+
+def _turn_rate(gyro: np.ndarray, nodes: np.ndarray, n: int) -> float:
+    """|mean gyro| (rad/s) over node n's interval (the interval before it for the last node)."""
+    lo, hi = (nodes[n], nodes[n + 1]) if n + 1 < len(nodes) else (nodes[n - 1], nodes[n])
+    return float(np.linalg.norm(gyro[lo:hi].mean(axis=0)))
 
 
 def _speed_factor(model, v_key: int, s_key: int):
@@ -158,8 +168,9 @@ def smooth_velocity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: L
     res.insert(S(0), np.array([float(np.mean(speeds))]))
     est = (gtsam.noiseModel.mEstimator.Huber.Create(1.345) if cfg.velocity_speed_robust == "huber"
            else gtsam.noiseModel.mEstimator.Cauchy.Create(1.0))
-    model = gtsam.noiseModel.Robust.Create(est, gtsam.noiseModel.Isotropic.Sigma(1, cfg.velocity_speed_sigma_mps))
-    for n in range(len(nodes)):
+    for n in range(len(nodes)):  # people slow down in a turn: the sigma grows with the turn rate
+        sig = cfg.velocity_speed_sigma_mps + cfg.velocity_speed_turn_sigma_m * _turn_rate(w, nodes, n)
+        model = gtsam.noiseModel.Robust.Create(est, gtsam.noiseModel.Isotropic.Sigma(1, sig))
         graph.add(_speed_factor(model, V(n), S(0)))
     res = gtsam.LevenbergMarquardtOptimizer(graph, res, lm).optimize()
     biases = [res.atConstantBias(B(int(s))) for s in seg]
