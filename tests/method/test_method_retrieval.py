@@ -111,3 +111,24 @@ def test_retrieve_dispatch_and_bad_shape():
     assert retrieve(desc, RetrievalConfig(mode="cyclic"))[0].pano_b == 100
     with pytest.raises(RigorError):
         cyclic_candidates(desc.reshape(-1, 64), RetrievalConfig())
+
+
+def _nms_brute(a, b, order, radius):
+    kept = []
+    for i in order:
+        if not any(abs(a[k] - a[i]) <= radius and abs(b[k] - b[i]) <= radius for k in kept):
+            kept.append(i)
+    return kept
+
+
+@pytest.mark.parametrize("radius", [0, 1, 25])
+def test_grid_nms_equals_the_pairwise_test_on_dense_pairs(radius):
+    from rigor.method.loops.retrieval import nms_order
+
+    rng = np.random.default_rng(radius)
+    a = rng.integers(0, 300, 4000)
+    b = rng.integers(0, 300, 4000)          # dense: many pairs within a radius, on cell borders too
+    order = rng.permutation(4000)
+    got = nms_order(a, b, order, radius)
+    assert got == _nms_brute(a, b, order.tolist(), radius)
+    assert len(got) < 4000 if radius else len(got) == len(set(zip(a.tolist(), b.tolist())))

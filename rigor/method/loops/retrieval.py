@@ -5,7 +5,9 @@ Descriptors: ``desc`` (P, 4, D) float32, one L2-normalised row per view, view v 
 ``m_q[v] = M(v, (v + q) mod 4)``; q* maximises (mean, median) of the diagonal.
 
 Memory: the cyclic search never forms the (4P, 4P) similarity matrix. It walks panorama blocks of
-``cfg.block_rows`` views, one GEMM per block pair, so memory is O(P·4·D + block_rows²).
+``cfg.block_rows`` views, one GEMM per block pair, so memory is O(P·4·D + block_rows²) plus the pairs that
+pass, kept as arrays until the NMS (a 30-minute walk over one floor: 1.35 GB peak for 5,353 panoramas, where
+a Python record per pair and the NMS against every kept pair took over 6 GB and more than an hour).
 """
 from __future__ import annotations
 
@@ -74,7 +76,7 @@ def cyclic_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandid
     desc = check_desc(desc)
     P = desc.shape[0]
     bp = max(1, cfg.block_rows // VIEWS)
-    found: list[tuple] = []
+    found: list[tuple[np.ndarray, ...]] = []  # per block pair: (t, s, q, mean, vals) of the pairs that pass
     for t0, t1 in pano_blocks(0, P, bp):
         for s0, s1 in pano_blocks(t0 + cfg.min_gap_panoramas + 1, P, bp):
             M = block_similarity(desc, t0, t1, s0, s1)
@@ -86,14 +88,38 @@ def cyclic_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandid
             q, mean, vals = _best_shift(Ms[:, SHIFT_V, SHIFT_U])
             ok = (np.isfinite(Ms).all(axis=(1, 2)) & (mean > cfg.mean_threshold)
                   & ((vals >= cfg.min_view_score).sum(axis=-1) >= cfg.min_support_views))
-            found += [(t0 + int(i), s0 + int(j), int(qq), float(m), v)
-                      for i, j, qq, m, v in zip(ii[ok], jj[ok], q[ok], mean[ok], vals[ok])]
-    cands = []
-    for t, s, q, mean, vals in found:
-        va = int(np.argmax(vals))  # the representative pair: the best entry of the selected diagonal
-        cands.append(LoopCandidate(t, s, va, (va + q) % VIEWS, q, mean, tuple(float(x) for x in vals), "cyclic"))
-    kept = capture_nms(cands, cfg.nms_panoramas)
-    log.info("cyclic retrieval: %d panoramas, %d candidates, %d after NMS", P, len(cands), len(kept))
+            found.append(((t0 + ii[ok]).astype(np.int32), (s0 + jj[ok]).astype(np.int32), q[ok].astype(np.int8),
+                          mean[ok], vals[ok]))  # ~29 bytes a pair: 5,353 panoramas gave millions
+    if not found or not sum(len(f[0]) for f in found):
+        log.info("cyclic retrieval: %d panoramas, 0 candidates", P)
+        return []
+    t, s, q, mean, vals = (np.concatenate(cols) for cols in zip(*found))
+    va = np.argmax(vals, axis=1)  # the representative pair: the best entry of the selected diagonal
+    vb = (va + q) % VIEWS
+    order = np.lexsort((vb, va, s, t, -mean.astype(np.float64)))  # _score_order's, on arrays
+    keep = nms_order(t, s, order, cfg.nms_panoramas)
+    kept = [LoopCandidate(int(t[i]), int(s[i]), int(va[i]), int(vb[i]), int(q[i]), float(mean[i]),
+                          tuple(float(x) for x in vals[i]), "cyclic") for i in keep]
+    log.info("cyclic retrieval: %d panoramas, %d candidates, %d after NMS", P, len(t), len(kept))
+    return kept
+
+
+def nms_order(a: np.ndarray, b: np.ndarray, order: np.ndarray, radius: int) -> list[int]:
+    """Greedy capture-level NMS over pairs (a[i], b[i]) visited in ``order``: pair i is kept unless a kept pair
+    lies within ``radius`` in both indices. Kept pairs sit in a grid of (radius + 1)-wide cells, so each test
+    looks at 3 x 3 cells: O(n) after the sort (a 5,000-panorama walk has millions of raw pairs), the same
+    result as testing every kept pair. Returns the kept indices in visiting order."""
+    cell = radius + 1
+    grid: dict[tuple[int, int], list[tuple[int, int]]] = {}
+    kept: list[int] = []
+    for i in order.tolist():
+        ai, bi = int(a[i]), int(b[i])
+        ca, cb = ai // cell, bi // cell
+        if any(abs(ka - ai) <= radius and abs(kb - bi) <= radius
+               for da in (-1, 0, 1) for db in (-1, 0, 1) for ka, kb in grid.get((ca + da, cb + db), ())):
+            continue
+        kept.append(i)
+        grid.setdefault((ca, cb), []).append((ai, bi))
     return kept
 
 
@@ -104,15 +130,10 @@ def _score_order(cands: list[LoopCandidate]) -> list[LoopCandidate]:
 def capture_nms(cands: list[LoopCandidate], radius: int) -> list[LoopCandidate]:
     """Capture-level NMS: in score order, drop a pair if both ``|a - k_a| <= radius`` and
     ``|b - k_b| <= radius`` for an already kept pair (k_a, k_b)."""
-    kept: list[LoopCandidate] = []
-    ka = np.empty(0, dtype=np.int64)
-    kb = np.empty(0, dtype=np.int64)
-    for c in _score_order(cands):
-        if np.any((np.abs(ka - c.pano_a) <= radius) & (np.abs(kb - c.pano_b) <= radius)):
-            continue
-        kept.append(c)
-        ka, kb = np.append(ka, c.pano_a), np.append(kb, c.pano_b)
-    return kept
+    ordered = _score_order(cands)
+    a = np.array([c.pano_a for c in ordered], dtype=np.int64)
+    b = np.array([c.pano_b for c in ordered], dtype=np.int64)
+    return [ordered[i] for i in nms_order(a, b, np.arange(len(ordered)), radius)]
 
 
 def _topk_neighbours(desc: np.ndarray, k: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
