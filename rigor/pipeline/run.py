@@ -69,7 +69,8 @@ def _run_units(ctx: RunContext, sched: Scheduler, plan=None) -> dict:
         preds = [run("normalise", partial(normalise, ctx), p, f"block-{b.index:04d}", after=p)
                  for b, p in zip(blocks, preds)]
     sched.barrier()
-    aligns = [run("align", partial(align_edge, ctx), blocks, k, [preds[k - 1], preds[k]]) for k in range(1, len(blocks))]
+    aligns = [run("align", partial(align_edge, ctx), (blocks[k - 1], blocks[k]), k, [preds[k - 1], preds[k]])
+              for k in range(1, len(blocks))]
     sched.barrier()
     repairs = [run("repair", partial(repair, ctx), b, p, after=p) for b, p in zip(blocks, preds)]  # block by block
     sched.barrier()

@@ -27,17 +27,19 @@ from rigor.pipeline.units_front import load_prediction
 from rigor.pipeline.units_loops import read_verification
 
 
-def align_edge(ctx: RunContext, blocks: list[Block], k: int, pred_refs: list[ArtifactRef]) -> ArtifactRef:
+def align_edge(ctx: RunContext, pair: tuple[Block, Block], k: int, pred_refs: list[ArtifactRef]) -> ArtifactRef:
     """Align unit of sequential edge ``k`` (1..K-1): the Sim(3) between blocks k-1 and k from their shared
     views, so that edge k runs as soon as block k is predicted (rigor/pipeline/schedule.py).
 
     Args:
-        blocks: the K blocks; ``k``: the edge; ``pred_refs``: the predictions of blocks k-1 and k.
+        pair: blocks k-1 and k (not the whole list: a Prefect task visits its arguments, and a list of 1,338
+            blocks made each of 1,337 such tasks 2x slower to run); ``k``: the edge; ``pred_refs``: the
+            predictions of blocks k-1 and k.
     Returns:
         Ref whose attrs are one :class:`AlignEdge` (read the edges with :func:`read_alignment`); its ``S``
         maps block k's frame into block k-1's (block units).
     """
-    a, b = blocks[k - 1], blocks[k]
+    a, b = pair
     key = unit_key("align", align_stage, ctx.cfg, None, [r.key for r in pred_refs],
                    extra={"edge": [[a.start, a.stop], [b.start, b.stop]]})
     cfg = stage_config(ctx.cfg, align_stage)
