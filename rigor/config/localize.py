@@ -13,6 +13,13 @@ class LocalizeConfig(Section):
         0.9, ge=0, description="wall slice: lowest point kept, metres below the median camera height")
     band_above_camera_m: float = Field(
         0.4, ge=0, description="wall slice: highest point kept, metres above the median camera height")
+    band_floor_clearance_m: float = Field(
+        0.3, ge=0, description="wall slice: points are kept only this far above the floor (the densest height "
+        "between 2.5 m and 0.3 m below the cameras; noisy floor points of an open hall would otherwise fill the "
+        "slice); 0 = off")
+    floor_peak_ratio: float = Field(
+        4.0, gt=1, description="wall slice: a height bin counts as the floor when it holds this many times the "
+        "median non-empty bin's points")
     slice_cell_m: float = Field(0.05, gt=0, description="wall slice thinned to one point per 2D cell of this size")
     max_points: int = Field(3000, ge=100, description="most slice points of a fit (seeded subsample)")
     coarse_cell_m: float = Field(0.2, gt=0, description="coarse search: cell of the plan's distance transform")
@@ -22,7 +29,7 @@ class LocalizeConfig(Section):
         0.3, gt=0, description="refinement: distances truncated at this, so clutter and walls that are not in the "
         "plan (or not built yet) cost a constant")
     register_window_s: float | None = Field(
-        None, gt=0, description="global fit: only the cloud points whose nearest panorama lies within this many "
+        10.0, gt=0, description="global fit: only the cloud points whose nearest panorama lies within this many "
         "seconds of the initial pose's time are registered (a long walk's drift elsewhere blurs its walls; the "
         "plan factors then place the rest); None = the whole cloud")
     search_radius_m: float = Field(4.0, gt=0, description="global fit: translations searched about the initial pose")
@@ -39,8 +46,18 @@ class LocalizeConfig(Section):
     ambiguity_ratio: float = Field(
         0.9, gt=0, lt=1, description="global fit: refused when a different answer scores at least this fraction "
         "of the best's score (score = inlier fraction of the truncated fit)")
+    block_track: bool = Field(
+        True, description="plan factors: fit the blocks outward from the block of the given pose, each from the "
+        "map correction its fitted neighbour found (a tracking registration; a drifted walk's far blocks start "
+        "close to their walls); false = every block from the global fit alone")
     block_search_m: float = Field(1.5, gt=0, description="plan factors: translations searched about a block's pose")
     block_search_yaw_deg: float = Field(4.0, gt=0, description="plan factors: yaw searched about a block's pose")
+    block_track_search_m: float = Field(
+        0.5, gt=0, description="plan factors, tracking: translations searched about the pose the fitted neighbour "
+        "predicts; grows by this much per unfitted block before it, up to block_search_m")
+    block_track_search_yaw_deg: float = Field(
+        2.0, gt=0, description="plan factors, tracking: yaw searched about the neighbour's prediction; grows like "
+        "block_track_search_m, up to block_search_yaw_deg")
     block_min_points: int = Field(150, ge=10, description="plan factors: fewer slice points give no factor")
     block_min_inlier_fraction: float = Field(
         0.25, gt=0, le=1, description="plan factors: a block fitting the plan worse gives no factor")

@@ -11,13 +11,15 @@ import numpy as np
 import rigor.method.plan.fit as plan_stage
 from rigor.core.records import JsonRecord, from_json, to_json
 from rigor.geometry.sim3 import Sim3
+from rigor.geometry.views import N_VIEWS
 from rigor.io.capture import Capture
 from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.fuse.fusion import owner_points
 from rigor.method.graph_plan import PlanFactors
-from rigor.method.plan.fit import BlockFit, GlobalFit, block_fit, fields, global_fit
+from rigor.method.plan.fit import BlockFit, GlobalFit, global_fit, whole_plan_fields
 from rigor.method.plan.register import Placement
+from rigor.method.plan.track import anchor_block, track_blocks
 from rigor.pipeline.context import RunContext
 from rigor.pipeline.export.outputs import panorama_poses, view_poses
 from rigor.pipeline.stage_keys import unit_key
@@ -105,13 +107,17 @@ def localize(ctx: RunContext, spec: PlanSpec, blocks: list[Block], pred_refs: li
                             list(prev.answers), np.asarray(prev.pivot), prev.n_points, prev.camera_z_m, xy)
         fits, factors = [], None
         if ctx.cfg.graph.floorplan_factors:
-            coarse, fine = fields(walls, spec.resolution_m, fit.slice_xy, cfg.block_search_m + 4.0, cfg)
+            coarse, fine = whole_plan_fields(walls, spec.resolution_m, cfg)
+            pts, centres, times = [], [], []
             for b, ref in zip(blocks, pred_refs):
                 p = load_prediction(ctx, ref)
                 owned = range(b.own_start - b.start, b.own_stop - b.start)
-                pts, _ = owner_points(p.depth, p.conf, p.K, rep.T_block_cam[b.index], p.images, owned,
-                                      Sim3.identity(), b.index, ctx.cfg.fusion)
-                fits.append(block_fit(coarse, fine, fit.T_map_world, G[b.index], pts, b.index, fit.camera_z_m, cfg))
+                pts.append(owner_points(p.depth, p.conf, p.K, rep.T_block_cam[b.index], p.images, owned,
+                                        Sim3.identity(), b.index, ctx.cfg.fusion)[0])
+                centres.append(np.asarray(rep.T_block_cam[b.index])[:, :3, 3])
+                times.append(ctx.capture.timestamps()[b.own_start // N_VIEWS:(b.own_stop - 1) // N_VIEWS + 1])
+            fits = track_blocks(coarse, fine, fit.T_map_world, G, pts, centres,
+                                anchor_block(times, spec.init_time_s), cfg)
             cons = tuple(f.constraint for f in fits if f.constraint is not None)
             factors = PlanFactors(tuple(map(tuple, fit.T_map_world)), cons, cfg.block_robust_k, scale_free) \
                 if cons else None

@@ -11,8 +11,9 @@ from rigor.geometry.so3 import rot_y
 from rigor.geometry.views import pano_rotation_from_heading
 from rigor.method.graph import chain, optimize_pose_graph
 from rigor.method.graph_plan import PlanFactors
-from rigor.method.plan.fit import block_fit, fields, global_fit
+from rigor.method.plan.fit import global_fit, whole_plan_fields
 from rigor.method.plan.frame import initial_map_from_world, level_rotation
+from rigor.method.plan.track import track_blocks
 
 CFG = LocalizeConfig(fine_cell_m=RES_M)
 WAYPOINTS = np.array([(4, 4), (4, 6.6), (12, 6.6), (12, 3), (18, 3), (22, 4), (22.5, 12), (18, 14)], float)
@@ -59,9 +60,8 @@ def test_plan_factors_beat_the_global_registration_on_a_drifted_walk():
     fit = global_fit(walls, RES_M, times, T_world_body, cloud, 0.0, T_true[0], CFG)
     rmse_a = xy_rmse(fit.T_map_world_init, G, T_true)
     rmse_b = xy_rmse(fit.T_map_world, G, T_true)
-    coarse, fine = fields(walls, RES_M, fit.slice_xy, CFG.block_search_m + 4.0, CFG)
-    fits = [block_fit(coarse, fine, fit.T_map_world, g, p, k, fit.camera_z_m, CFG)
-            for k, (g, p) in enumerate(zip(G, pts_block))]
+    coarse, fine = whole_plan_fields(walls, RES_M, CFG)
+    fits = track_blocks(coarse, fine, fit.T_map_world, G, pts_block, [np.zeros((1, 3))] * len(G), 0, CFG)
     cons = tuple(f.constraint for f in fits if f.constraint is not None)
     assert len(cons) > len(G) // 2
     res = optimize_pose_graph(seq, [], GraphConfig(), None,
@@ -82,13 +82,43 @@ def test_initial_alignment_levels_and_matches_the_given_pose():
     np.testing.assert_allclose((T @ T_world_body)[:3, :3], T_map_body[:3, :3], atol=1e-9)
 
 
-def test_the_registration_window_keeps_the_points_nearest_the_cameras_near_the_given_time():
+def test_the_registration_window_keeps_the_panoramas_near_the_given_time():
     from rigor.method.plan.fit import registration_window
 
-    times = np.arange(10) * 10.0                                   # cameras 1 m apart along x, 10 s apart
-    centres = np.c_[np.arange(10.0), np.zeros(10), np.zeros(10)]
-    cloud = np.c_[np.linspace(-0.4, 9.4, 99), np.ones(99), np.zeros(99)]
-    near = registration_window(cloud, times, centres, 20.0, 15.0)  # cameras at 10, 20, 30 s: x 1..3
-    assert near[:, 0].min() >= 0.45 and near[:, 0].max() <= 3.55 and 29 <= len(near) <= 31
-    assert registration_window(cloud, times, centres, 20.0, None) is cloud
-    assert registration_window(cloud, times, centres, 20.0, 1000.0) is cloud
+    times = np.arange(10) * 10.0
+    np.testing.assert_array_equal(np.nonzero(registration_window(times, 20.0, 15.0))[0], [1, 2, 3])
+    assert registration_window(times, 20.0, None).all() and registration_window(times, 20.0, 1000.0).all()
+    assert registration_window(times, 25.0, 1.0).all()  # no panorama that close: the whole walk
+
+
+def test_the_wall_band_follows_each_points_camera_height():
+    from rigor.method.plan.frame import wall_slice
+
+    # a walk whose height drifts from 1.5 m to 0.5 m (a tilted estimate): per camera a wall point 0.3 m below
+    # it and a floor point 1.2 m below; the band (0.9 m below, 0.4 m above) about each point's own camera
+    # keeps every wall point and no floor point, one about the walk's median height (1.0 m) does not
+    cam_z = np.linspace(1.5, 0.5, 50)
+    x = np.arange(50.0)
+    pts = np.r_[np.c_[x, np.zeros(50), cam_z - 0.3], np.c_[x, np.ones(50), cam_z - 1.2]]
+    xy = wall_slice(pts, np.r_[cam_z, cam_z], CFG)
+    assert len(xy) == 50 and np.all(xy[:, 1] == 0.0)
+    xy_median = wall_slice(pts, float(np.median(cam_z)), CFG)
+    assert np.any(xy_median[:, 1] == 1.0) or len(xy_median) < 50
+
+
+def test_the_band_stays_clear_of_a_noisy_floor():
+    from rigor.method.plan.frame import floor_below, wall_slice
+
+    # an open hall seen from a camera 1.0 m above its floor: a dense floor with 0.06 m of height noise (many
+    # of its points above the band's 0.9 m below the camera) and one wall, x = 0, over every height
+    rng = np.random.default_rng(4)
+    floor = np.c_[rng.uniform(1, 8, (20000, 2)), rng.normal(-1.0, 0.06, 20000)]
+    wall = np.c_[np.zeros(3000), rng.uniform(0, 8, 3000), rng.uniform(-1.0, 2.0, 3000)]
+    pts = np.r_[floor, wall]
+    assert abs(floor_below(pts[:, 2], CFG) + 1.0) < 0.06
+    assert floor_below(wall[:, 2], CFG) is None  # walls alone have no dense height
+    big = CFG.model_copy(update={"max_points": 100000})
+    xy = wall_slice(pts, 0.0, big)
+    assert np.mean(xy[:, 0] == 0.0) > 0.95
+    leaky = wall_slice(pts, 0.0, big.model_copy(update={"band_floor_clearance_m": 0.0}))
+    assert np.mean(leaky[:, 0] == 0.0) < 0.8  # without the clearance the floor's noise fills the slice

@@ -50,12 +50,33 @@ def correction(theta_rad: float, t_m: tuple[float, float], pivot: np.ndarray) ->
     return pose_from_rt(R, p - R @ p + np.array([t_m[0], t_m[1], 0.0]))
 
 
-def wall_slice(points_map: np.ndarray, camera_z_m: float, cfg: LocalizeConfig, seed: int = 0) -> np.ndarray:
+def floor_below(z_rel: np.ndarray, cfg: LocalizeConfig) -> float | None:
+    """The floor's height (m, relative to the cameras) in heights ``z_rel`` (N,) relative to the cameras: the
+    fullest 5 cm bin between 2.5 m and 0.3 m below them, when it holds at least ``cfg.floor_peak_ratio`` times
+    the median non-empty bin (a floor is one dense plane; walls alone spread evenly); None without such a peak."""
+    if cfg.band_floor_clearance_m <= 0:
+        return None
+    counts, edges = np.histogram(z_rel, bins=44, range=(-2.5, -0.3))
+    i = int(np.argmax(counts))
+    if counts[i] < 20 or counts[i] < cfg.floor_peak_ratio * float(np.median(counts[counts > 0])):
+        return None
+    return float(0.5 * (edges[i] + edges[i + 1]))
+
+
+def wall_slice(points_map: np.ndarray, camera_z_m: float | np.ndarray, cfg: LocalizeConfig,
+               seed: int = 0) -> np.ndarray:
     """The wall band of a map-frame cloud (N, 3) as 2D points (M, 2): heights within ``cfg.band_*`` of the
-    median camera height, one point per ``cfg.slice_cell_m`` cell, at most ``cfg.max_points`` (seeded)."""
+    camera height ``camera_z_m`` (a float, or (N,) per point: the height of each point's nearest camera, so a
+    walk whose height drifts is cut at the same height above its floor everywhere) and at least
+    ``cfg.band_floor_clearance_m`` above the floor found below them (``floor_below``), one point per
+    ``cfg.slice_cell_m`` cell, at most ``cfg.max_points`` (seeded)."""
     p = np.asarray(points_map, dtype=np.float64)
-    z = p[:, 2]
-    keep = (z >= camera_z_m - cfg.band_below_camera_m) & (z <= camera_z_m + cfg.band_above_camera_m)
+    z = p[:, 2] - camera_z_m
+    lo = -cfg.band_below_camera_m
+    floor = floor_below(z, cfg)
+    if floor is not None:
+        lo = max(lo, floor + cfg.band_floor_clearance_m)
+    keep = (z >= lo) & (z <= cfg.band_above_camera_m)
     xy = p[keep, :2]
     if len(xy) == 0:
         return xy
