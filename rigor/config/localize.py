@@ -58,6 +58,13 @@ class LocalizeConfig(Section):
     block_track_search_yaw_deg: float = Field(
         2.0, gt=0, description="plan factors, tracking: yaw searched about the neighbour's prediction; grows like "
         "block_track_search_m, up to block_search_yaw_deg")
+    block_relocate_after: int = Field(
+        2, ge=0, description="plan factors, tracking: after this many unfitted blocks in a row the next is searched "
+        "like the global fit (its ambiguity and fit refusals included) within block_relocate_*; 0 = never")
+    block_relocate_m: float = Field(
+        3.0, gt=0, description="plan factors, tracking: translations searched when relocating a lost block")
+    block_relocate_yaw_deg: float = Field(
+        10.0, gt=0, description="plan factors, tracking: yaw searched either side when relocating a lost block")
     block_min_points: int = Field(150, ge=10, description="plan factors: fewer slice points give no factor")
     block_min_inlier_fraction: float = Field(
         0.25, gt=0, le=1, description="plan factors: a block fitting the plan worse gives no factor")

@@ -110,11 +110,13 @@ class BlockFit(JsonRecord):
 
 def block_fit(field_c: PlanField, field_f: PlanField, T_map_world: np.ndarray, G: Sim3, points_block: np.ndarray,
               block: int, centres_block: np.ndarray, cfg: LocalizeConfig, prior: np.ndarray | None = None,
-              search: tuple[float, float] | None = None) -> BlockFit:
+              search: tuple[float, float] | None = None, relocate: bool = False) -> BlockFit:
     """Register block ``block``'s own slice (its points (N, 3) block frame, moved by ``G``, ``T_map_world`` and
     the map correction ``prior`` (4, 4), identity when None) within ``cfg.block_search_*``, cut about the median
     height of its cameras ``centres_block`` (V, 3) block frame; a good fit gives an absolute (x, y, yaw)
-    constraint with its covariance. ``search`` = (metres, degrees) replaces ``cfg.block_search_*``."""
+    constraint with its covariance. ``search`` = (metres, degrees) replaces ``cfg.block_search_*``; with
+    ``relocate`` the block is searched like the global fit (``register_slice``, its refusals included) within
+    ``cfg.block_relocate_*``."""
     search_m, search_deg = (cfg.block_search_m, cfg.block_search_yaw_deg) if search is None else search
     P = np.eye(4) if prior is None else np.asarray(prior, dtype=np.float64)
     T = P @ T_map_world
@@ -125,11 +127,20 @@ def block_fit(field_c: PlanField, field_f: PlanField, T_map_world: np.ndarray, G
     if len(xy) < cfg.block_min_points:
         return BlockFit(block, None, None, len(xy), f"{len(xy)} slice points < {cfg.block_min_points}", keep)
     pivot = xy.mean(0)
-    step = np.radians(cfg.yaw_step_deg)
-    half = np.radians(search_deg)
-    yaws = np.arange(-half, half + step / 2, step)
-    vol, offs = coarse_volume(field_c, xy, pivot, yaws, search_m)
-    th, t = coarse_candidates(vol, yaws, offs, pivot, pivot, cfg)[0]
+    if relocate:  # lost: the global fit's search and refusals (ambiguous, not fitting) in a wider window
+        search_m, search_deg = cfg.block_relocate_m, cfg.block_relocate_yaw_deg
+        try:
+            best, _ = register_slice(field_c, field_f, xy, pivot, 0.0,
+                                     cfg.model_copy(update={"search_radius_m": search_m, "search_yaw_deg": search_deg}))
+        except PlanFitError as e:
+            return BlockFit(block, None, None, len(xy), f"relocation refused: {str(e).split(':')[0]}", keep)
+        th, t = best.theta_rad, np.asarray(best.t_m)
+    else:
+        step = np.radians(cfg.yaw_step_deg)
+        half = np.radians(search_deg)
+        yaws = np.arange(-half, half + step / 2, step)
+        vol, offs = coarse_volume(field_c, xy, pivot, yaws, search_m)
+        th, t = coarse_candidates(vol, yaws, offs, pivot, pivot, cfg)[0]
     fit = refine(field_f, xy, pivot, th, t, cfg, effective_points=cfg.block_effective_points)
     if fit.inliers < cfg.block_min_inlier_fraction:
         return BlockFit(block, None, fit, len(xy),

@@ -4,7 +4,9 @@ A long walk drifts: far from the given pose a block's slice, placed by the globa
 from its walls, beyond any local search window. So the blocks are fitted outward from the block of the given
 pose (where the global fit holds), forward then backward, each from the map correction its already-fitted
 neighbour found (``BlockFit.C_map``): the drift between two neighbouring blocks is small, so every local
-search starts close. A block without a good fit passes its prior on unchanged.
+search starts close. A block without a good fit passes its prior on unchanged; after
+``localize.block_relocate_after`` such blocks the next is searched like the global fit in a wider window, and
+kept only if that search finds one unambiguous answer (a relocalization).
 """
 from __future__ import annotations
 
@@ -37,7 +39,8 @@ def track_blocks(field_c: PlanField, field_f: PlanField, T_map_world: np.ndarray
         if cfg.block_track and prior is not None:  # about the neighbour's prediction: small, growing while lost
             window = (min(cfg.block_track_search_m * (1 + lost), cfg.block_search_m),
                       min(cfg.block_track_search_yaw_deg * (1 + lost), cfg.block_search_yaw_deg))
-        fits[k] = block_fit(field_c, field_f, T_map_world, G[k], points[k], k, centres[k], cfg, prior, window)
+        relocate = cfg.block_track and 0 < cfg.block_relocate_after <= lost
+        fits[k] = block_fit(field_c, field_f, T_map_world, G[k], points[k], k, centres[k], cfg, prior, window, relocate)
         lost = 0 if fits[k].constraint is not None else lost + 1
         return (np.asarray(fits[k].C_map) if cfg.block_track else None), lost
 
