@@ -74,7 +74,7 @@ class LocalizeConfig(Section):
     block_effective_points: int = Field(
         100, ge=1, description="plan factors: the fit's covariance counts at most this many independent points")
     plan_rounds: int = Field(
-        2, ge=1, description="plan factors: rounds of (block fits from the last graph, graph with their factors); "
+        4, ge=1, description="plan factors: rounds of (block fits from the last graph, graph with their factors); "
         "a later round sees blocks the first one found outside its window")
     block_robust_k: float = Field(
         2.0, gt=0, description="plan factors: Cauchy kernel width on the factor's whitened residual norm")
