@@ -36,6 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 from scale import SMALL  # noqa: E402
 
+from rigor.io.store import MARKER  # noqa: E402  (the store owns its layout: <kind>/<xx>/<key>.zarr/MARKER)
+
 
 def published(store: Path) -> dict[str, bytes]:
     """Completion records of a local store: ``kind/key`` -> the marker's (or the JSON artifact's) bytes."""
@@ -51,7 +53,7 @@ def published(store: Path) -> dict[str, bytes]:
             for entry in os.scandir(prefix.path):
                 name = entry.name
                 if name.endswith(".zarr"):
-                    marker = Path(entry.path) / ".complete"
+                    marker = Path(entry.path) / MARKER
                     if marker.exists():
                         out[f"{kind.name}/{name[:-5]}"] = marker.read_bytes()
                 elif name.endswith(".json") and not name.startswith("."):
