@@ -8,7 +8,8 @@ Usage::
 Per panorama count N: a walking tour of about N panoramas through the Hilti floor-1 plan (``--plan``; one
 revisit per 500 panoramas; planned at 0.373 m per panorama at 3 Hz, the tour's own count follows from its
 length: 1,086 for 1,000, 5,353 for 5,000) is synthesised once into ``DIR/captures/tour-N@WxH`` (GT
-visibility cast at 64 px: the GT cloud is not what is measured). Each mode then runs ``rigor run CAPTURE --preset fast`` at the test sizes (views 128x96,
+visibility cast at 64 px: the GT cloud is not what is measured). Each mode then runs ``rigor run CAPTURE
+--preset fast`` at the test sizes (views 128x96,
 predictions 84x56) as a child process with its own store ``DIR/runs/N-MODE/artifacts`` (``--fresh`` removes an
 old run first). While it runs, every 0.5 s the RSS of the process tree is sampled and every
 ``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included: wall
