@@ -66,6 +66,11 @@ class RetrievalConfig(Section):
     legacy_threshold: float = Field(0.85, description="single-view: similarity threshold (>)")
     legacy_nms_images: int = Field(25, ge=0, description="single-view: NMS radius in images")
     block_rows: int = Field(1024, ge=16, description="rows per block of the blocked similarity computation")
+    max_per_window: int | None = Field(
+        2, ge=1, description="verification budget: at most this many candidates (best scores first) whose later "
+        "panorama lies in each window of window_panoramas consecutive panoramas, so that the joint predictions "
+        "grow with the walk's length, not with its revisits; null = every candidate after the NMS")
+    window_panoramas: int = Field(25, ge=1, description="verification budget: panoramas per window")
 
 
 class CrossSideConfig(Section):

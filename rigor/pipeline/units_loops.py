@@ -12,7 +12,7 @@ from rigor.geometry.views import N_VIEWS
 from rigor.io.store import ArtifactRef
 from rigor.method.blocks import Block
 from rigor.method.loops.jobs import LoopJob, loop_jobs
-from rigor.method.loops.retrieval import LoopCandidate, cyclic_candidates, single_view_candidates
+from rigor.method.loops.retrieval import LoopCandidate
 from rigor.method.loops.verify import verify_loop
 from rigor.pipeline.arrays import prediction_to_arrays
 from rigor.pipeline.context import RunContext
@@ -54,10 +54,7 @@ def retrieve(ctx: RunContext, desc_refs: list[ArtifactRef]) -> ArtifactRef:
 
     def compute():
         desc = np.concatenate([ctx.store.read(r)[0]["desc"] for r in desc_refs])
-        if cfg.mode == "cyclic":
-            cands = cyclic_candidates(desc, cfg)
-        else:
-            cands = single_view_candidates(desc.reshape(-1, desc.shape[-1]), cfg)
+        cands = retrieve_stage.retrieve(desc, cfg)
         return {}, to_json(Candidates(tuple(cands))), {"candidates": len(cands)}
 
     return ctx.unit("retrieve", "retrieve", "candidates", key, compute)

@@ -132,3 +132,27 @@ def test_grid_nms_equals_the_pairwise_test_on_dense_pairs(radius):
     got = nms_order(a, b, order, radius)
     assert got == _nms_brute(a, b, order.tolist(), radius)
     assert len(got) < 4000 if radius else len(got) == len(set(zip(a.tolist(), b.tolist())))
+
+
+def test_budget_keeps_the_best_per_window_of_later_panoramas():
+    from rigor.method.loops.retrieval import budget
+
+    mk = lambda a, b, s: LoopCandidate(a, b, 0, 0, 0, s, (s,) * 4, "cyclic")
+    best_first = [mk(0, 100, 0.9), mk(30, 110, 0.85), mk(60, 120, 0.8), mk(5, 124, 0.75), mk(7, 125, 0.7),
+                  mk(9, 149, 0.65), mk(11, 150, 0.6)]
+    # windows of 25: 100-124 holds four candidates (the best two kept), 125-149 two, 150-174 one
+    kept = budget(best_first, 2, 25)
+    assert [(c.pano_a, c.pano_b) for c in kept] == [(0, 100), (30, 110), (7, 125), (9, 149), (11, 150)]
+    assert budget(best_first, 1, 25) == [best_first[0], best_first[4], best_first[6]]
+    assert budget(best_first, None, 25) == best_first
+    assert budget(best_first, 2, 1000) == best_first[:2]
+
+
+def test_retrieve_applies_the_budget_after_the_nms():
+    desc = random_desc(320, D=64)
+    for k, (a, noise) in enumerate([(10, 0.05), (60, 0.1), (110, 0.15)]):  # three passes seen from 250
+        revisit(desc, a, 250 + k, q=0, noise=noise, seed=k)
+    unbounded = retrieve(desc, RetrievalConfig(max_per_window=None))
+    assert [(c.pano_a, c.pano_b) for c in unbounded] == [(10, 250), (60, 251), (110, 252)]
+    assert retrieve(desc, RetrievalConfig()) == unbounded[:2]  # default: 2 per 25 panoramas
+    assert retrieve(desc, RetrievalConfig(max_per_window=2, window_panoramas=1)) == unbounded

@@ -26,7 +26,7 @@ log = logging.getLogger(__name__)
 
 # Stage declaration (rigor/pipeline/stage_keys.py): bump VERSION when the output changes; the unit key
 # covers every config section listed here.
-VERSION = "1"
+VERSION = "2"  # 2: the verification budget (max_per_window per window_panoramas)
 CONFIG_SECTIONS = ("retrieval",)
 
 
@@ -202,11 +202,34 @@ def _single_view_candidate(desc: np.ndarray, i: int, j: int, sim: float) -> Loop
     return LoopCandidate(ta, tb, va, vb, q, float(sim), vals, "single_view")
 
 
+def budget(cands: list[LoopCandidate], per_window: int | None, window: int) -> list[LoopCandidate]:
+    """The verification budget: walking ``cands`` in their order (best first), keep a candidate while fewer
+    than ``per_window`` kept ones have their later panorama in its window ``pano_b // window``; all of them
+    for ``per_window`` None. A walk covering its floor 8 times makes a candidate for nearly every pair of
+    passes of a place; the budget bounds the joint predictions by ``per_window * P / window``."""
+    if per_window is None:
+        return list(cands)
+    used: dict[int, int] = {}
+    kept = []
+    for c in cands:
+        w = c.pano_b // window
+        if used.get(w, 0) < per_window:
+            used[w] = used.get(w, 0) + 1
+            kept.append(c)
+    if len(kept) < len(cands):
+        log.info("verification budget (%d per %d panoramas): %d -> %d candidates", per_window, window,
+                 len(cands), len(kept))
+    return kept
+
+
 def retrieve(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
-    """Dispatch on ``cfg.mode``: (P, 4, D) descriptors -> candidates (none for mode "none")."""
+    """Dispatch on ``cfg.mode``: (P, 4, D) descriptors -> candidates best first (none for mode "none"), within
+    the verification budget (:func:`budget`)."""
     if cfg.mode == "none":
         return []
     if cfg.mode == "single_view":
         d = np.asarray(desc)
-        return single_view_candidates(d.reshape(-1, d.shape[-1]), cfg)
-    return cyclic_candidates(desc, cfg)
+        cands = single_view_candidates(d.reshape(-1, d.shape[-1]), cfg)
+    else:
+        cands = cyclic_candidates(desc, cfg)
+    return budget(cands, cfg.max_per_window, cfg.window_panoramas)
