@@ -71,6 +71,10 @@ class LevelConfig(Section):
     smoother_initial_gyro_bias_sigma_radps: float = Field(0.01, gt=0, description="methods smoother and "
                                                           "velocity: prior sigma (rad/s) of the first segment's "
                                                           "gyro bias")
+    smoother_gyro_walk_scale: float = Field(5.0, gt=0, description="method smoother: the calibration's "
+                                            "gyroscope random walk is multiplied by this in the bias segments' "
+                                            "links (1 = Kalibr's value: too stiff a bias on walks of minutes; "
+                                            "bench/level_walks.py)")
     smoother_robust: Literal["cauchy", "huber", "none"] = Field("cauchy", description="method smoother (and "
                                                                 "velocity's gravity factors): robust loss of the "
                                                                 "gravity-direction factors")

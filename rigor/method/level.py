@@ -42,7 +42,7 @@ from rigor.geometry.so3 import so3_exp_batch
 from rigor.method.level_smoother import smoother_gravity
 from rigor.method.level_velocity import velocity_gravity
 
-VERSION = "4"  # 4: level.method velocity added, the smoother's helpers shared with it
+VERSION = "5"  # 5: the smoother's gyro bias walk 5x the calibration's (level.smoother_gyro_walk_scale)
 CONFIG_SECTIONS = ("level",)
 MAX_GYRO_DT_S = 0.1
 

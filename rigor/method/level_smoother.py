@@ -8,7 +8,8 @@ segment. Factors:
   continuous-time ``gyroscope_noise_density``, rad/s/sqrt(Hz), as the covariance density), bias of the
   segment the interval starts in;
 - ``BetweenFactorVector`` between consecutive bias segments, sigma ``gyroscope_random_walk sqrt(T_seg)``
-  (the random walk's spread over a segment); a prior on the first, zero mean, sigma
+  (the random walk's spread over a segment) times ``smoother_gyro_walk_scale`` (5: with the calibration's
+  value the bias cannot follow its walk over minutes, docs/bags.md); a prior on the first, zero mean, sigma
   ``smoother_initial_gyro_bias_sigma_radps`` (the turn-on bias is unknown);
 - ``AttitudeFactorRot3`` per node: the mean specific force over the node's interval, brought into the node's
   frame with the gyro, is the up direction (it is ``R^T (a - g)``, up at rest). Its error is what the
@@ -121,7 +122,7 @@ def _build(t, acc, gyro, nodes, R0, g0, cfg: LevelConfig, noise: ImuNoise):
     for b in range(int(seg.max()) + 1):
         init.insert(B(b), np.zeros(3))
         if b:
-            sig = noise.gyroscope_random_walk * np.sqrt(cfg.smoother_bias_segment_s)
+            sig = noise.gyroscope_random_walk * cfg.smoother_gyro_walk_scale * np.sqrt(cfg.smoother_bias_segment_s)
             graph.add(gtsam.BetweenFactorVector(B(b - 1), B(b), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sig)))
     graph.add(gtsam.PriorFactorVector(B(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(
         3, cfg.smoother_initial_gyro_bias_sigma_radps)))

@@ -1,15 +1,21 @@
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from rigor.config.capture_in import LevelConfig
 from rigor.errors import CaptureError
 from rigor.geometry.so3 import rot_x, rot_z
-from rigor.method.level import complementary_gravity, gravity_at
+from rigor.method.level import complementary_gravity, gravity_at, nearest_sample
 from rigor.method.level_smoother import DEFAULT_NOISE, smooth_attitude, smoother_gravity
+from rigor.synthetic.handheld import HandheldMotion, synthesize_imu
+from rigor.synthetic.trajectories import Walk, tum_walk
 
 G = 9.81
 RATE_HZ = 200.0
 CFG = LevelConfig(method="smoother")
+WALK = Path(__file__).resolve().parents[3] / "shared/data/hilti/groundtruth/floor_1_2025-05-05_run_1.txt"
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -81,3 +87,30 @@ def test_gravity_at_dispatches_to_the_smoother():
     i = np.array([0, len(t) - 1])
     np.testing.assert_allclose(gravity_at(t, acc, gyro, i, CFG), smoother_gravity(t, acc, gyro, i, CFG))
     assert LevelConfig().method == "smoother"  # the default (velocity one setting away: docs/bags.md)
+
+
+def test_the_bias_walk_scale_levels_a_whole_walk_better_than_kalibrs_value():
+    """The whole floor-1 GT walk (126 s) with the hand of seed 0 and Kalibr's noise (IMU at 200 Hz): with the
+    calibration's gyro random walk (scale 1) the bias is too stiff to follow its walk over minutes, and
+    the walk's accelerations tilt the attitude instead (measured, noise seeds 0-3, median / p95: 0.70 / 1.56,
+    1.15 / 1.96, 0.71 / 1.99, 0.76 / 1.58 deg); the default scale 5 gives 0.48 / 0.84, 0.48 / 1.01, 0.55 /
+    1.01, 0.47 / 0.85 (bench/level_walks.py: the same on both GT walks at 1 kHz, seeds held out)."""
+    if not WALK.is_file():
+        pytest.skip(f"Hilti ground truth not found at {WALK} (shared data of the project)")
+    noise = replace(DEFAULT_NOISE, update_rate_hz=RATE_HZ)
+    walk = tum_walk(WALK, 3.0)
+    motion = HandheldMotion(Walk(walk.timestamps_s - walk.timestamps_s[0], walk.T_world_pano), seed=0)
+    end = motion.span_s[1]
+    t = np.arange(0.1, end - 0.1, 1.0 / RATE_HZ)
+    tf = np.arange(1.1, end - 0.2, 1.0 / 3.0)
+    up = motion.T_world_cam0(tf)[:, :3, :3].transpose(0, 2, 1) @ np.array([0.0, 0.0, 1.0])
+    idx = nearest_sample(t, tf)
+    assert end > 120 and LevelConfig().smoother_gyro_walk_scale == 5.0
+    med, p95 = np.zeros((4, 2)), np.zeros((4, 2))
+    for s in range(4):
+        acc, gyro = synthesize_imu(motion, np.eye(4), t, noise, seed=s)
+        for j, cfg in enumerate((CFG, CFG.model_copy(update={"smoother_gyro_walk_scale": 1.0}))):
+            err = _angle_deg(smoother_gravity(t, acc, gyro, idx, cfg, noise), up)
+            med[s, j], p95[s, j] = np.median(err), np.percentile(err, 95)
+    assert np.all(med[:, 0] < med[:, 1]) and np.all(p95[:, 0] < p95[:, 1])
+    assert med[:, 0].mean() < 0.75 * med[:, 1].mean() and np.max(p95[:, 0]) < 1.1

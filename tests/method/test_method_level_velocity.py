@@ -67,8 +67,8 @@ def _medians(floor1_walk, noise_seed):
 
 def test_velocity_states_absorb_the_walks_sustained_accelerations(floor1_walk):
     """The attitude-only smoother reads the walk's speed changes and its U-turn as tilt, also with an exact
-    IMU; velocity states with the speed prior much less (measured: exact IMU 0.27 deg against 0.41 deg
-    median; Kalibr noise seeds 0-3: 0.46 / 0.27 / 0.31 / 0.28 against 0.40 / 0.50 / 0.65 / 0.43: not on
+    IMU; velocity states with the speed prior much less (measured: exact IMU 0.27 deg against 0.39 deg
+    median; Kalibr noise seeds 0-3: 0.46 / 0.27 / 0.31 / 0.28 against 0.37 / 0.48 / 0.57 / 0.40: not on
     every noise draw)."""
     vel, old = _medians(floor1_walk, None)
     assert old > 0.38 and vel < 0.75 * old
