@@ -30,6 +30,12 @@ QUIET_DEFAULTS = {
     # The embedded server's shutdown prints CancelledError tracebacks of its event services (harmless
     # noise, every run completes); keep its own log to real failures.
     "PREFECT_SERVER_LOGGING_LEVEL": "CRITICAL",
+    # The embedded server's task run recorder inserts every task-run event in its own transaction by default
+    # (batch size 1): a flow of thousands of units then keeps a quarter of a core busy in SQLite. In batches
+    # of up to 200, flushed every second, the server's CPU per unit is about halved (docs/deployment.md).
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "200",
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_READ_BATCH_SIZE": "200",
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "1",
 }
 
 

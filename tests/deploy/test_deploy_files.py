@@ -54,6 +54,15 @@ def test_compose_has_server_workers_gpu_and_shared_store():
     assert "rigor-data" in doc["volumes"]
 
 
+def test_compose_server_batches_task_run_events_as_the_embedded_server_does():
+    from flows.settings import QUIET_DEFAULTS
+
+    batching = {k: v for k, v in QUIET_DEFAULTS.items() if k.startswith("PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER")}
+    assert len(batching) == 3 and int(batching["PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE"]) > 1
+    env = _load("compose.yaml")["services"]["server"]["environment"]
+    assert {k: env.get(k) for k in batching} == batching
+
+
 def test_dockerfile_is_slim_non_root_with_libusb_and_torch_variant():
     text = (REPO / "Dockerfile").read_text()
     assert text.count("FROM python:3.11-slim") == 1 and "libusb-1.0-0" in text

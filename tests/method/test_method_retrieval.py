@@ -42,6 +42,10 @@ def test_blocked_search_matches_brute_force():
     assert [(c.pano_a, c.pano_b, c.shift) for c in other] == [(c.pano_a, c.pano_b, c.shift) for c in got]
     assert np.allclose([c.score for c in other], scores, atol=1e-6)
     assert cyclic_candidates(desc, cfg) == got  # same config, same bytes
+    for c in got:  # the diagonal's values, taken again from the pair's block for the kept pairs
+        M = desc[c.pano_a] @ desc[c.pano_b].T
+        np.testing.assert_allclose(c.view_scores, [M[v, (v + c.shift) % 4] for v in range(4)], atol=1e-6)
+        assert c.score == pytest.approx(np.mean(c.view_scores), abs=1e-6)
 
 
 def test_opposite_heading_found_with_shift_two():

@@ -6,8 +6,9 @@ Descriptors: ``desc`` (P, 4, D) float32, one L2-normalised row per view, view v 
 
 Memory: the cyclic search never forms the (4P, 4P) similarity matrix. It walks panorama blocks of
 ``cfg.block_rows`` views, one GEMM per block pair, so memory is O(P·4·D + block_rows²) plus the pairs that
-pass, kept as arrays until the NMS (a 30-minute walk over one floor: 1.35 GB peak for 5,353 panoramas, where
-a Python record per pair and the NMS against every kept pair took over 6 GB and more than an hour).
+pass, kept as arrays of 14 bytes a pair until the NMS (a 30-minute walk over one floor, 5,353 panoramas:
+0.39 GB above the descriptors, the same candidates as 1.0 GB with the diagonals kept and a Python list of the
+order, and 6 GB and more than an hour with a Python record per pair and an NMS against every kept pair).
 """
 from __future__ import annotations
 
@@ -28,6 +29,7 @@ log = logging.getLogger(__name__)
 # covers every config section listed here.
 VERSION = "2"  # 2: the verification budget (max_per_window per window_panoramas)
 CONFIG_SECTIONS = ("retrieval",)
+NMS_CHUNK = 1 << 16  # pairs converted to Python ints at once by the NMS
 
 
 @dataclass(frozen=True)
@@ -88,20 +90,41 @@ def cyclic_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandid
             q, mean, vals = _best_shift(Ms[:, SHIFT_V, SHIFT_U])
             ok = (np.isfinite(Ms).all(axis=(1, 2)) & (mean > cfg.mean_threshold)
                   & ((vals >= cfg.min_view_score).sum(axis=-1) >= cfg.min_support_views))
+            # 14 bytes a pair (5,353 panoramas of a floor walked 8 times: millions); the diagonal's values are
+            # taken again for the kept pairs only, from the same block GEMM (the same bits)
             found.append(((t0 + ii[ok]).astype(np.int32), (s0 + jj[ok]).astype(np.int32), q[ok].astype(np.int8),
-                          mean[ok], vals[ok]))  # ~29 bytes a pair: 5,353 panoramas gave millions
+                          np.argmax(vals[ok], axis=1).astype(np.int8), mean[ok]))
     if not found or not sum(len(f[0]) for f in found):
         log.info("cyclic retrieval: %d panoramas, 0 candidates", P)
         return []
-    t, s, q, mean, vals = (np.concatenate(cols) for cols in zip(*found))
-    va = np.argmax(vals, axis=1)  # the representative pair: the best entry of the selected diagonal
-    vb = (va + q) % VIEWS
-    order = np.lexsort((vb, va, s, t, -mean.astype(np.float64)))  # _score_order's, on arrays
+    t, s, q, va, mean = (np.concatenate(cols) for cols in zip(*found))  # va: the best entry of the diagonal
+    del found
+    vb = ((va + q) % VIEWS).astype(np.int8)
+    order = np.lexsort((vb, va, s, t, -mean))  # _score_order's, on arrays (float32 negation is exact)
     keep = nms_order(t, s, order, cfg.nms_panoramas)
+    vals = _diagonals_again(desc, t[keep], s[keep], q[keep], bp, cfg.min_gap_panoramas)
     kept = [LoopCandidate(int(t[i]), int(s[i]), int(va[i]), int(vb[i]), int(q[i]), float(mean[i]),
-                          tuple(float(x) for x in vals[i]), "cyclic") for i in keep]
+                          tuple(float(x) for x in vals[k]), "cyclic") for k, i in enumerate(keep)]
     log.info("cyclic retrieval: %d panoramas, %d candidates, %d after NMS", P, len(t), len(kept))
     return kept
+
+
+def _diagonals_again(desc: np.ndarray, t: np.ndarray, s: np.ndarray, q: np.ndarray, bp: int,
+                     gap: int) -> np.ndarray:
+    """(n, 4) the selected diagonals of pairs (t, s) at shifts q, each from the block GEMM that scored it in
+    :func:`cyclic_candidates` (t's block starts at a multiple of ``bp``, s's blocks at ``t0 + gap + 1``)."""
+    P = desc.shape[0]
+    t0 = (t // bp) * bp
+    first = t0 + gap + 1
+    s0 = first + ((s - first) // bp) * bp
+    out = np.empty((len(t), VIEWS), dtype=np.float32)
+    v = np.arange(VIEWS)
+    for a, b in sorted(set(zip(t0.tolist(), s0.tolist()))):
+        sel = np.nonzero((t0 == a) & (s0 == b))[0]
+        M = block_similarity(desc, a, min(a + bp, P), b, min(b + bp, P))
+        u = (v[None, :] + q[sel, None]) % VIEWS
+        out[sel] = M[(t[sel] - a)[:, None], v[None, :], (s[sel] - b)[:, None], u]
+    return out
 
 
 def nms_order(a: np.ndarray, b: np.ndarray, order: np.ndarray, radius: int) -> list[int]:
@@ -112,14 +135,16 @@ def nms_order(a: np.ndarray, b: np.ndarray, order: np.ndarray, radius: int) -> l
     cell = radius + 1
     grid: dict[tuple[int, int], list[tuple[int, int]]] = {}
     kept: list[int] = []
-    for i in order.tolist():
-        ai, bi = int(a[i]), int(b[i])
-        ca, cb = ai // cell, bi // cell
-        if any(abs(ka - ai) <= radius and abs(kb - bi) <= radius
-               for da in (-1, 0, 1) for db in (-1, 0, 1) for ka, kb in grid.get((ca + da, cb + db), ())):
-            continue
-        kept.append(i)
-        grid.setdefault((ca, cb), []).append((ai, bi))
+    order = np.asarray(order)
+    for c0 in range(0, len(order), NMS_CHUNK):  # Python ints a chunk at a time, never a list of every pair
+        idx = order[c0:c0 + NMS_CHUNK]
+        for i, ai, bi in zip(idx.tolist(), a[idx].tolist(), b[idx].tolist()):
+            ca, cb = ai // cell, bi // cell
+            if any(abs(ka - ai) <= radius and abs(kb - bi) <= radius
+                   for da in (-1, 0, 1) for db in (-1, 0, 1) for ka, kb in grid.get((ca + da, cb + db), ())):
+                continue
+            kept.append(i)
+            grid.setdefault((ca, cb), []).append((ai, bi))
     return kept
 
 
