@@ -15,7 +15,7 @@ old run first). While it runs, every 0.5 s the RSS of the process tree is sample
 ``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included: wall
 and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed per run and
 written to ``DIR/scale.json``: wall; CPU time (user + system of the run and the processes it waited for, the
-Prefect server among them; the ``rigor status`` calls taken out); peak RSS of the tree and of the run
+Prefect server among them, from ``os.wait4``: the ``rigor status`` calls are not in it); peak RSS of the tree and of the run
 process, the peak outside the fusion and evaluation units (the issue's "without the output cloud") and
 during retrieval; units by status and (flow) the Prefect task runs of the flow run in
 ``$PREFECT_HOME/prefect.db``; store size and file count; ``rigor status`` latency (median, max); the ATE.
@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import shutil
 import statistics
 import subprocess
@@ -88,13 +87,25 @@ class Sampler(threading.Thread):
             except psutil.Error:
                 pass
             if time.time() >= next_status and (self.run_dir / "run.json").exists():
-                t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
-                subprocess.run([sys.executable, "-m", "rigor", "status", str(self.run_dir)], capture_output=True)
-                r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                t0 = time.perf_counter()
+                self.status_cpu_s.append(run_reaped([sys.executable, "-m", "rigor", "status", str(self.run_dir)],
+                                                    subprocess.DEVNULL)[1])
                 self.status_s.append(time.perf_counter() - t0)
-                self.status_cpu_s.append(r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime)
                 next_status = time.time() + self.every
             self.stop.wait(0.5)
+
+
+def reap(proc: subprocess.Popen) -> tuple[int, float]:
+    """Wait for ``proc`` with ``os.wait4``: its exit code and its own CPU time (user + system, with the
+    children it waited for). Per process, so a `rigor status` timed meanwhile cannot take the run's share."""
+    _, status, ru = os.wait4(proc.pid, 0)
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    return proc.returncode, ru.ru_utime + ru.ru_stime
+
+
+def run_reaped(cmd: list[str], out) -> tuple[int, float]:
+    """Run ``cmd`` (stdout and stderr to ``out``) to its end: :func:`reap`'s exit code and CPU time."""
+    return reap(subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT))
 
 
 def _unit_windows(record: dict, stages) -> list[tuple[float, float]]:
@@ -146,17 +157,14 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     cmd = [sys.executable, "-m", "rigor", "run", str(capture), "--out", str(run_dir), "--preset", "fast", *SMALL]
     cmd += [a for kv in args.set for a in ("--set", kv)] + (["--no-flow"] if mode == "direct" else [])
     log = open(run_dir.parent / f"{run_dir.name}.log", "w")
-    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
     sampler = Sampler(proc, run_dir, args.status_every_s)
     sampler.start()
-    rc = proc.wait()
+    rc, cpu = reap(proc)  # the run and what it waited for (the Prefect server)
     wall = time.perf_counter() - t0
     sampler.stop.set()
     sampler.join()
-    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the run and what it waited for (the Prefect server)
-    cpu = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime - sum(sampler.status_cpu_s)
     if rc != 0:
         raise SystemExit(f"{mode} run failed (exit {rc}): see {log.name}")
     record = json.loads((run_dir / "run.json").read_text())
