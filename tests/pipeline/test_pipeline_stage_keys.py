@@ -125,10 +125,10 @@ def test_keys_equal_the_hand_kept_ones_of_earlier_stores(preset):
            # align at VERSION 3 (2: the alignment's point spread; 3: rows sampled before the validity test), graph
            # at 3 (2: the weighted robust graph; 3: the Huber kernel on the metric scale gauge, plan factors),
            # verify at 5 (3: the cross-side structure check; 4: the separation bound; 5: align 3's
-           # correspondences), fuse at 2 (the drawn sample)
+           # correspondences), fuse at 2 (the drawn sample), retrieve at 2 (the verification budget)
            "align": make_key("align", "3", {"align": js("align")}, None, INPUTS),
            "repair": make_key("repair", "1", {"repair": js("repair")}, None, INPUTS),
-           "retrieve": make_key("retrieve", "1", {"retrieval": js("retrieval")}, None, INPUTS),
+           "retrieve": make_key("retrieve", "2", {"retrieval": js("retrieval")}, None, INPUTS),
            "verify": make_key("verify", "5", {"verify": js("verify"), "align": js("align"), "repair": js("repair"),
                                               "job": [[0, 20], [40, 60]]}, None, INPUTS),
            "graph": make_key("graph", "3", {"graph": js("graph")}, None, INPUTS),
