@@ -15,7 +15,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "fast": {"render": {"width_px": 384, "height_px": 256},
              "predictor": {"simulated": {"process_width_px": 252, "process_height_px": 168}}},
     "sequential": {"retrieval": {"mode": "none"}, "repair": {"action": "detect", "repair_loop_predictions": False}},
-    "legacy": {"retrieval": {"mode": "single_view"}, "verify": {"enabled": False},
+    # the reference's baseline verifies every candidate: no budget (retrieval.max_per_window)
+    "legacy": {"retrieval": {"mode": "single_view", "max_per_window": None}, "verify": {"enabled": False},
                "repair": {"action": "detect", "repair_loop_predictions": False}, "graph": REFERENCE_GRAPH},
     "no-repair": {"repair": {"action": "detect", "repair_loop_predictions": False}},
     "paper-reference-graph": {"graph": REFERENCE_GRAPH},

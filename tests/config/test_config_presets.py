@@ -32,6 +32,7 @@ def test_preset_values_are_the_papers_settings_and_the_baselines():
     assert preset_config("sequential").retrieval.mode == "none"
     legacy = preset_config("legacy")
     assert legacy.retrieval.mode == "single_view" and not legacy.verify.enabled
+    assert legacy.retrieval.max_per_window is None and RigorConfig().retrieval.max_per_window == 2  # the budget
     for name in ("sequential", "legacy", "no-repair"):
         assert preset_config(name).repair.action == "detect"
         assert not preset_config(name).repair.repair_loop_predictions
