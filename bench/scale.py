@@ -15,8 +15,8 @@ old run first). While it runs, every 0.5 s the RSS of the process tree is sample
 ``--status-every-s`` ``rigor status RUN`` is run and timed (the whole command, Python start included: wall
 and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed per run and
 written to ``DIR/scale.json``: wall; CPU time (user + system of the run and the processes it waited for, the
-Prefect server among them, from ``os.wait4``: the ``rigor status`` calls are not in it); peak RSS of the tree and of the run
-process, the peak outside the fusion and evaluation units (the issue's "without the output cloud") and
+Prefect server among them, from ``os.wait4``: the ``rigor status`` calls are not in it); peak RSS of the tree
+and of the run process, the peak outside the fusion and evaluation units (the issue's "without the output cloud") and
 during retrieval; units by status and (flow) the Prefect task runs of the flow run in
 ``$PREFECT_HOME/prefect.db``; store size and file count; ``rigor status`` latency (median, max); the ATE.
 """

@@ -42,7 +42,8 @@ def describe_chunk(ctx: RunContext, c: int, render_ref: ArtifactRef) -> Artifact
 
 
 def retrieve(ctx: RunContext, desc_refs: list[ArtifactRef]) -> ArtifactRef:
-    """Retrieve unit: loop candidates over every panorama pair (``retrieval.mode`` cyclic or single_view).
+    """Retrieve unit: loop candidates over every panorama pair (``retrieval.mode`` cyclic or single_view),
+    within the verification budget (``retrieval.max_per_window``).
 
     Args:
         desc_refs: every describe unit's ref, by chunk index (together (P, 4, D) descriptors).

@@ -1,27 +1,21 @@
+"""level.method smoother (rigor.method.level_smoother) on IMU streams: a resting rig's bias and tilt, a sustained
+turn, a too-short stream, dispatch, and the whole Hilti floor-1 walk against the calibration's bias walk."""
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from level_helpers import angle_deg, handheld_walk  # tests/level_helpers.py
 
 from rigor.config.capture_in import LevelConfig
 from rigor.errors import CaptureError
 from rigor.geometry.so3 import rot_x, rot_z
-from rigor.method.level import complementary_gravity, gravity_at, nearest_sample
+from rigor.method.level import complementary_gravity, gravity_at
 from rigor.method.level_smoother import DEFAULT_NOISE, smooth_attitude, smoother_gravity
-from rigor.synthetic.handheld import HandheldMotion, synthesize_imu
-from rigor.synthetic.trajectories import Walk, tum_walk
+from rigor.synthetic.handheld import synthesize_imu
 
 G = 9.81
 RATE_HZ = 200.0
 CFG = LevelConfig(method="smoother")
-WALK = Path(__file__).resolve().parents[3] / "shared/data/hilti/groundtruth/floor_1_2025-05-05_run_1.txt"
-
-
-def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
 
 
 def _white(rng, shape, density):
@@ -37,13 +31,13 @@ def test_smoother_recovers_a_constant_gyro_bias_and_the_tilt_of_a_resting_rig():
     acc = up_imu * G + _white(rng, (len(t), 3), DEFAULT_NOISE.accelerometer_noise_density)
     gyro = bias + _white(rng, (len(t), 3), DEFAULT_NOISE.gyroscope_noise_density)
     nodes, R, b = smooth_attitude(t, acc, gyro, CFG, DEFAULT_NOISE)
-    err = _angle_deg(R[:, 2], up_imu)  # R_nav_imu^T e_z = up at every node
+    err = angle_deg(R[:, 2], up_imu)  # R_nav_imu^T e_z = up at every node
     assert np.median(err) < 0.05 and np.max(err) < 0.1
     # at rest only the bias across gravity is observable (about the vertical it only turns the heading)
     across = (np.eye(3) - np.outer(up_imu, up_imu)) @ (b - bias).T
     assert np.max(np.linalg.norm(across, axis=0)) < 3e-4
     g = smoother_gravity(t, acc, gyro, np.array([0, len(t) // 3, len(t) - 1]), CFG, DEFAULT_NOISE)
-    assert np.max(_angle_deg(g, up_imu)) < 0.1
+    assert np.max(angle_deg(g, up_imu)) < 0.1
     # without the bias estimate the gyro alone drifts: 20 s x 4e-3 rad/s across gravity is degrees
     assert np.degrees(np.linalg.norm(np.cross(bias, up_imu)) * 20.0) > 4.0
 
@@ -66,9 +60,9 @@ def test_smoother_is_not_fooled_by_a_sustained_centripetal_acceleration():
     acc = acc + _white(rng, acc.shape, DEFAULT_NOISE.accelerometer_noise_density)
     gyro = gyro + _white(rng, gyro.shape, DEFAULT_NOISE.gyroscope_noise_density)
     idx = np.arange(0, len(t), int(RATE_HZ / 3))
-    err = _angle_deg(smoother_gravity(t, acc, gyro, idx, CFG, DEFAULT_NOISE), up[idx])
-    naive = _angle_deg(acc[idx], up[idx])  # the accelerometer alone reads the turn as ~4 deg of tilt
-    ref = _angle_deg(complementary_gravity(t, acc, gyro, idx, LevelConfig()), up[idx])
+    err = angle_deg(smoother_gravity(t, acc, gyro, idx, CFG, DEFAULT_NOISE), up[idx])
+    naive = angle_deg(acc[idx], up[idx])  # the accelerometer alone reads the turn as ~4 deg of tilt
+    ref = angle_deg(complementary_gravity(t, acc, gyro, idx, LevelConfig()), up[idx])
     assert np.median(naive) > 3.0 and np.median(ref[len(idx) // 2:]) > 1.0
     assert np.median(err) < 0.5 and np.max(err) < 1.0  # a tenth of what the turn would tilt
 
@@ -95,22 +89,14 @@ def test_the_bias_walk_scale_levels_a_whole_walk_better_than_kalibrs_value():
     the walk's accelerations tilt the attitude instead (measured, noise seeds 0-3, median / p95: 0.70 / 1.56,
     1.15 / 1.96, 0.71 / 1.99, 0.76 / 1.58 deg); the default scale 5 gives 0.48 / 0.84, 0.48 / 1.01, 0.55 /
     1.01, 0.47 / 0.85 (bench/level_walks.py: the same on both GT walks at 1 kHz, seeds held out)."""
-    if not WALK.is_file():
-        pytest.skip(f"Hilti ground truth not found at {WALK} (shared data of the project)")
     noise = replace(DEFAULT_NOISE, update_rate_hz=RATE_HZ)
-    walk = tum_walk(WALK, 3.0)
-    motion = HandheldMotion(Walk(walk.timestamps_s - walk.timestamps_s[0], walk.T_world_pano), seed=0)
-    end = motion.span_s[1]
-    t = np.arange(0.1, end - 0.1, 1.0 / RATE_HZ)
-    tf = np.arange(1.1, end - 0.2, 1.0 / 3.0)
-    up = motion.T_world_cam0(tf)[:, :3, :3].transpose(0, 2, 1) @ np.array([0.0, 0.0, 1.0])
-    idx = nearest_sample(t, tf)
-    assert end > 120 and LevelConfig().smoother_gyro_walk_scale == 5.0
+    motion, t, idx, up = handheld_walk(RATE_HZ)
+    assert t[-1] > 120 and LevelConfig().smoother_gyro_walk_scale == 5.0
     med, p95 = np.zeros((4, 2)), np.zeros((4, 2))
     for s in range(4):
         acc, gyro = synthesize_imu(motion, np.eye(4), t, noise, seed=s)
         for j, cfg in enumerate((CFG, CFG.model_copy(update={"smoother_gyro_walk_scale": 1.0}))):
-            err = _angle_deg(smoother_gravity(t, acc, gyro, idx, cfg, noise), up)
+            err = angle_deg(smoother_gravity(t, acc, gyro, idx, cfg, noise), up)
             med[s, j], p95[s, j] = np.median(err), np.percentile(err, 95)
     assert np.all(med[:, 0] < med[:, 1]) and np.all(p95[:, 0] < p95[:, 1])
     assert med[:, 0].mean() < 0.75 * med[:, 1].mean() and np.max(p95[:, 0]) < 1.1

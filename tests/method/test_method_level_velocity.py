@@ -1,31 +1,23 @@
 """level.method velocity (rigor.method.level_velocity) on IMU streams only: a rig at rest, the Hilti floor-1
 walk of the README's bag (its sustained accelerations bias the attitude-only smoother), a too-short stream."""
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+from level_helpers import angle_deg, handheld_walk  # tests/level_helpers.py
 
 from rigor.config.capture_in import LevelConfig
 from rigor.errors import CaptureError
 from rigor.geometry.so3 import rot_x, rot_z
-from rigor.method.level import gravity_at, nearest_sample
+from rigor.method.level import gravity_at
 from rigor.method.level_smoother import DEFAULT_NOISE
 from rigor.method.level_velocity import smooth_velocity, velocity_gravity, velocity_nodes
-from rigor.synthetic.handheld import HandheldMotion, synthesize_imu
-from rigor.synthetic.trajectories import Walk, tum_walk
+from rigor.synthetic.handheld import synthesize_imu
 
 G = 9.81
 RATE_HZ = 200.0
 NOISE = replace(DEFAULT_NOISE, update_rate_hz=RATE_HZ)
 CFG = LevelConfig(method="velocity")
-WALK = Path(__file__).resolve().parents[3] / "shared/data/hilti/groundtruth/floor_1_2025-05-05_run_1.txt"
-
-
-def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1)))
 
 
 def test_velocity_smoother_levels_a_resting_rig_and_finds_it_still():
@@ -37,31 +29,23 @@ def test_velocity_smoother_levels_a_resting_rig_and_finds_it_still():
     white = NOISE.gyroscope_noise_density * np.sqrt(RATE_HZ)
     gyro = np.array([2e-3, -1e-3, 0.0]) + rng.normal(size=(len(t), 3)) * white
     sol = smooth_velocity(t, acc, gyro, CFG, NOISE)
-    assert np.max(_angle_deg(sol["R_nav_imu"][:, 2], up)) < 0.1
+    assert np.max(angle_deg(sol["R_nav_imu"][:, 2], up)) < 0.1
     assert np.max(np.linalg.norm(sol["v_nav"], axis=1)) < 0.05  # m/s: at rest
     assert abs(float(sol["g0"][0]) - G) < 0.01
     g = velocity_gravity(t, acc, gyro, np.array([0, len(t) // 2, len(t) - 1]), CFG, NOISE)
-    assert np.max(_angle_deg(g, up)) < 0.1
+    assert np.max(angle_deg(g, up)) < 0.1
 
 
 @pytest.fixture(scope="module")
 def floor1_walk():
-    """The README bag's motion: the floor-1 GT walk's first 30 s with the hand of seed 0 (as
-    rigor.synthetic.bag_writer makes it), the IMU at 200 Hz, frames at 3 Hz with their true up (IMU frame)."""
-    if not WALK.is_file():
-        pytest.skip(f"Hilti ground truth not found at {WALK} (shared data of the project)")
-    walk = tum_walk(WALK, 3.0, int(np.ceil(31.5 * 3.0)) + 1)
-    motion = HandheldMotion(Walk(walk.timestamps_s - walk.timestamps_s[0], walk.T_world_pano), seed=0)
-    t = np.arange(0.1, 31.1, 1.0 / RATE_HZ)
-    tf = np.arange(1.1, 31.0, 1.0 / 3.0)
-    up = motion.T_world_cam0(tf)[:, :3, :3].transpose(0, 2, 1) @ np.array([0.0, 0.0, 1.0])
-    return motion, t, nearest_sample(t, tf), up
+    """The README bag's motion: the floor-1 GT walk's first 30 s with the hand of seed 0, the IMU at 200 Hz."""
+    return handheld_walk(RATE_HZ, 31.0)
 
 
 def _medians(floor1_walk, noise_seed):
     motion, t, idx, up = floor1_walk
     acc, gyro = synthesize_imu(motion, np.eye(4), t, None if noise_seed is None else NOISE, seed=noise_seed or 0)
-    return tuple(float(np.median(_angle_deg(gravity_at(t, acc, gyro, idx, LevelConfig(method=m), NOISE), up)))
+    return tuple(float(np.median(angle_deg(gravity_at(t, acc, gyro, idx, LevelConfig(method=m), NOISE), up)))
                  for m in ("velocity", "smoother"))
 
 
