@@ -39,6 +39,8 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 
+from rigor.pipeline.schedule import units_of_task_run  # noqa: E402
+
 SMALL = ["--set", "render.width_px=128", "--set", "render.height_px=96",
          "--set", "predictor.simulated.process_width_px=84", "--set", "predictor.simulated.process_height_px=56"]
 SPACING_M = 0.373  # metres between panoramas of a tour at 3 Hz (rigor.synthetic.tours' walking speed)
@@ -135,7 +137,8 @@ def _peak_stages(samples, record: dict) -> list[str]:
 
 def prefect_task_runs() -> dict | None:
     """Task runs of the latest flow run in ``$PREFECT_HOME/prefect.db`` (the embedded server's SQLite): the
-    count, the sum of their tries (retries show here) and the count per final state; None without the file."""
+    count, the sum of their tries (retries show here), the count per final state and the units they ran (a
+    batch's name says how many); None without the file."""
     import sqlite3
 
     db = Path(os.environ.get("PREFECT_HOME", Path.home() / ".prefect")) / "prefect.db"
@@ -148,9 +151,10 @@ def prefect_task_runs() -> dict | None:
                                (flow_run,)).fetchone()
         states = dict(con.execute("select state_type, count(*) from task_run where flow_run_id = ? "
                                   "group by state_type", (flow_run,)).fetchall())
+        names = [r[0] for r in con.execute("select name from task_run where flow_run_id = ?", (flow_run,))]
     finally:
         con.close()
-    return {"task_runs": n, "tries": tries, "states": states}
+    return {"task_runs": n, "tries": tries, "states": states, "units": sum(map(units_of_task_run, names))}
 
 
 def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:

@@ -1,5 +1,5 @@
-"""Prefect flows over rigor's stage units (docs/architecture.md §6). Thin: every unit of the recipe becomes one
-task run; reuse, locking and corruption checks live in the artifact store (content keys, never the run id),
+"""Prefect flows over rigor's stage units (docs/architecture.md §6). Thin: every launch of the scheduler (a
+unit, or a batch of up to ``schedule.batch_units`` ready per-block units) becomes one task run; reuse, locking and corruption checks live in the artifact store (content keys, never the run id),
 so Prefect's own result cache is not used for artifacts (NO_CACHE; results are small JSON references)."""
 from __future__ import annotations
 
@@ -36,8 +36,9 @@ def _retry_unless_user_error(task, task_run, state) -> bool:
 
 
 def prefect_launcher(stage: str, fn, args: tuple) -> Future:
-    """The scheduler's launcher (rigor/pipeline/schedule.py): one Prefect task run per unit, started now (the
-    scheduler calls it from the flow's thread once the unit's inputs exist); its result as a plain Future."""
+    """The scheduler's launcher (rigor/pipeline/schedule.py): one Prefect task run per launch (a unit or a
+    batch of units, named by its stages), started now (the scheduler calls it from the flow's thread once the
+    inputs exist); its result as a plain Future."""
     t = task(fn, name=stage, cache_policy=NO_CACHE, persist_result=False, retries=2,
              retry_delay_seconds=1, retry_condition_fn=_retry_unless_user_error)
     out: Future = Future()

@@ -17,3 +17,8 @@ class ScheduleConfig(Section):
     cpu_workers: int = Field(
         2, ge=1, description="units other than predictions that run at once (predictions: one at a time, "
         "on the device lane); the flow's task runner has RIGOR_WORKERS + 1 threads")
+    batch_units: int = Field(
+        4, ge=1, description="ready per-chunk / per-block units (render, describe, predict, align, repair, "
+        "joint, verify) a lane starts together, one after the other, as one launch: one Prefect task run in "
+        "the flow, so Prefect's cost per task run is paid once per batch; never more than the lane's share of "
+        "the ready units, so no slot waits; 1: every unit its own task run")

@@ -35,7 +35,8 @@ def run_recipe(ctx: RunContext, launch: Launch | None = None, plan=None) -> dict
     close = None
     if launch is None:
         launch, close = thread_launcher(ctx.cfg.schedule.cpu_workers + DEVICE_SLOTS)
-    sched = Scheduler(launch, ctx.cfg.schedule.cpu_workers, ctx.cfg.schedule.mode == "barrier", ctx.progress)
+    sched = Scheduler(launch, ctx.cfg.schedule.cpu_workers, ctx.cfg.schedule.mode == "barrier", ctx.progress,
+                      ctx.cfg.schedule.batch_units)
     try:
         result = _run_units(ctx, sched, plan)
     except BaseException as exc:

@@ -16,18 +16,31 @@ up to ``cpu_workers`` other units at once. Each lane starts its ready units in s
 ``submit`` / ``result``), so a Prefect flow can submit its tasks from its own thread; a *launcher*
 ``launch(stage, fn, args) -> concurrent.futures.Future`` starts one unit (threads here, Prefect tasks in
 ``flows/reconstruct.py``). Outputs do not depend on the schedule: each unit is a pure function of its inputs.
+
+Batches (``batch`` > 1): a lane with room starts up to ``batch`` ready units of the per-chunk and per-block
+stages (``BATCH_STAGES``) as one launch, run one after the other (:func:`run_batch`), so that the flow pays
+Prefect's cost of a task run (about 20-30 ms of CPU, client and server) once per batch instead of once per
+unit. A lane never batches more than its share of what is ready (``ceil(ready / free slots)``), so a batch
+does not leave a slot idle; the whole-sequence units (retrieve, graph, fuse, ...) always start alone. A batch
+that fails fails each of its units with the first unit's error (the run fails on it anyway); every unit that
+finished before it is in the store, so a retry or a rerun reuses it.
 """
 from __future__ import annotations
 
 import heapq
+import math
 import queue
+import re
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any, Callable
 
 Launch = Callable[[str, Callable, tuple], Future]
 DEVICE_STAGES = frozenset({"predict", "joint"})
 DEVICE_SLOTS = 2
+# per-chunk / per-block units, each a fraction of a second: started in batches (module docstring)
+BATCH_STAGES = frozenset({"render", "describe", "predict", "normalise", "align", "repair", "joint", "verify"})
 
 
 @dataclass(eq=False)
@@ -71,6 +84,24 @@ def _resolve(a):
     return a
 
 
+def run_batch(units: list[tuple[Callable, tuple]]) -> list:
+    """Run the units ``(fn, args)`` of one batch in order; their results (the first error is raised)."""
+    return [fn(*args) for fn, args in units]
+
+
+def batch_label(stages: list[str]) -> str:
+    """A batch's name for the launcher (the task run's name in the flow): its stages in order, once each, and
+    its number of units, ``align+repair[4]``."""
+    return f"{'+'.join(dict.fromkeys(stages))}[{len(stages)}]"
+
+
+def units_of_task_run(name: str) -> int:
+    """The number of units a launch named ``name`` ran (a Prefect task run's name, ``align+repair[4]-17``, or
+    a unit's stage, ``graph-0``): what the flow's task runs add up to."""
+    m = re.search(r"\[(\d+)\](-\d+)?$", name)
+    return int(m.group(1)) if m else 1
+
+
 def thread_launcher(workers: int) -> tuple[Launch, Callable[[], None]]:
     """A launcher on a pool of ``workers`` threads, and the function that shuts the pool down."""
     pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="rigor-unit")
@@ -81,8 +112,9 @@ class Scheduler:
     """Starts submitted units when their inputs exist (see the module docstring)."""
 
     def __init__(self, launch: Launch, cpu_workers: int, barrier: bool = False,
-                 progress: Callable[[str, int, int], None] | None = None):
+                 progress: Callable[[str, int, int], None] | None = None, batch: int = 1):
         self._launch, self._cpu_workers, self._barrier, self._progress = launch, max(1, cpu_workers), barrier, progress
+        self._batch = max(1, batch)
         self._announced: set[str] = set()
         self._ready: dict[bool, list] = {True: [], False: []}  # device lane?, heap of (rank, node)
         self._running = {True: 0, False: 0}
@@ -141,45 +173,67 @@ class Scheduler:
         for device, limit in ((True, DEVICE_SLOTS), (False, self._cpu_workers)):
             heap = self._ready[device]
             while heap and self._running[device] < limit:
-                _, node = heapq.heappop(heap)
-                self._start(node, device)
+                self._start(self._take(heap, limit - self._running[device]), device)
 
-    def _start(self, node: Node, device: bool) -> None:
+    def _take(self, heap: list, free: int) -> list[Node]:
+        """The next launch of a lane with ``free`` slots: its first ready unit, and after it, up to the batch
+        size and the lane's share of what is ready, the following ready units of batched stages."""
+        _, node = heapq.heappop(heap)
+        nodes = [node]
+        if node.stage in BATCH_STAGES:
+            size = min(self._batch, math.ceil((len(heap) + 1) / free))
+            while len(nodes) < size and heap and heap[0][1].stage in BATCH_STAGES:
+                nodes.append(heapq.heappop(heap)[1])
+        return nodes
+
+    def _start(self, nodes: list[Node], device: bool) -> None:
         self._running[device] += 1
         self._in_flight += 1
-        counts = self._counts[node.stage]
-        if self._progress and counts[0] == 0 and node.stage not in self._announced:  # the stage's clock starts
-            self._announced.add(node.stage)
-            self._progress(node.stage, 0, counts[1])
+        for node in nodes:
+            counts = self._counts[node.stage]
+            if self._progress and counts[0] == 0 and node.stage not in self._announced:  # the stage's clock starts
+                self._announced.add(node.stage)
+                self._progress(node.stage, 0, counts[1])
         try:
-            fut = self._launch(node.stage, node.fn, tuple(_resolve(a) for a in node.args))
-        except BaseException as exc:  # the launcher itself failed: the unit failed
+            if len(nodes) == 1:
+                fut = self._launch(nodes[0].stage, nodes[0].fn, tuple(_resolve(a) for a in nodes[0].args))
+            else:
+                units = [(n.fn, tuple(_resolve(a) for a in n.args)) for n in nodes]
+                fut = self._launch(batch_label([n.stage for n in nodes]), partial(run_batch, units), ())
+        except BaseException as exc:  # the launcher itself failed: the units failed
             fut = Future()
             fut.set_exception(exc)
-        fut.add_done_callback(lambda f, n=node, d=device: self._finished.put((n, d, f)))
+        fut.add_done_callback(lambda f, ns=nodes, d=device: self._finished.put((ns, d, f)))
 
     def _step(self) -> None:
-        """Take one finished unit (blocking), record it, start what became ready."""
-        node, device, fut = self._finished.get()
+        """Take one finished launch (blocking), record its units, start what became ready."""
+        nodes, device, fut = self._finished.get()
         self._running[device] -= 1
         self._in_flight -= 1
-        node.done = True
         try:
-            node.value = fut.result()
+            values, error = fut.result(), None
         except BaseException as exc:
-            node.error = exc
+            values, error = [None] * len(nodes), exc
+        if len(nodes) == 1 and error is None:
+            values = [values]
+        for node, value in zip(nodes, values):
+            self._finish(node, value, error)
+        self._pump()
+
+    def _finish(self, node: Node, value, error: BaseException | None) -> None:
+        node.done, node.value, node.error = True, value, error
+        if error is not None:
             if self._failed is None:
                 self._failed = node
-        if node.error is None:
+        else:
             for child in node.dependents:
                 child.missing -= 1
                 if child.missing == 0:
                     self._make_ready(child)
         counts = self._counts[node.stage]
         counts[0] += 1
-        if self._progress and node.error is None:
+        if self._progress and error is None:
             self._progress(node.stage, counts[0], counts[1])
-        self._pump()
 
     def _drain(self) -> None:
         while self._in_flight:

@@ -20,6 +20,8 @@ import postgres_cluster as pgc
 from postgres_cluster import postgres_cluster
 from prefect_stack import DEPLOYMENT, REPO, PrefectStack, run_two_sequences
 
+from rigor.pipeline.schedule import units_of_task_run
+
 COMPOSE = REPO / "deploy" / "compose.yaml"
 URL_KEY = "PREFECT_API_DATABASE_CONNECTION_URL"
 
@@ -69,15 +71,18 @@ def _query(cluster, sql: str, *args) -> list[dict]:
 
 
 def _flow_runs(cluster, units: dict[str, int], wait_s: float = 30.0) -> list[dict]:
-    """The flow runs' rows with their deployment and number of task runs. The server records task runs
-    from the workers' events, after the flow run's own final state: wait until every unit has its row."""
+    """The flow runs' rows with their deployment, the names of their task runs and the units those ran
+    (``units_of_task_run``: a batch's name says how many). The server records task runs from the workers'
+    events, after the flow run's own final state: wait until every unit has its task run."""
     sql = ("SELECT f.id::text AS id, f.state_type::text AS state, d.name AS deployment, "
-           "(SELECT count(*) FROM task_run t WHERE t.flow_run_id = f.id) AS tasks FROM flow_run f "
+           "ARRAY(SELECT t.name FROM task_run t WHERE t.flow_run_id = f.id) AS tasks FROM flow_run f "
            "JOIN deployment d ON d.id = f.deployment_id WHERE f.id = ANY($1::uuid[]) ORDER BY f.id")
     deadline = time.monotonic() + wait_s
     while True:
         rows = _query(cluster, sql, list(units))
-        if all(r["tasks"] >= units.get(r["id"], 0) for r in rows) or time.monotonic() > deadline:
+        for r in rows:
+            r["units"] = sum(units_of_task_run(name) for name in r["tasks"])
+        if all(r["units"] >= units.get(r["id"], 0) for r in rows) or time.monotonic() > deadline:
             return rows
         time.sleep(1.0)
 
@@ -97,11 +102,13 @@ def test_deployment_runs_two_reconstructions_on_postgres(cluster, stack, server_
     assert sorted(r["id"] for r in rows) == sorted(done["units"]), rows
     assert {r["state"] for r in rows} == {"COMPLETED"}, rows
     assert {r["deployment"] for r in rows} == {DEPLOYMENT.split("/")[1]}, rows
-    assert {r["id"]: r["tasks"] for r in rows} == done["units"], "not one task run per unit"
+    assert {r["id"]: r["units"] for r in rows} == done["units"], "task runs do not add up to the units"
+    assert any("[" in name for r in rows for name in r["tasks"]), "no batch of units ran as one task run"
     names = {r["name"] for r in _query(cluster, "SELECT name FROM deployment")}
     assert {"reconstruct-sequence", "reconstruct-sequence-cpu", "reconstruct-batch", "watch-drop-folder",
             "flows-test"} <= names, names
-    print(f"{version.split(' on ')[0]}: cluster start {cluster.start_s:.1f} s, flow runs {rows}")
+    print(f"{version.split(' on ')[0]}: cluster start {cluster.start_s:.1f} s, flow runs "
+          f"{[(r['id'], r['state'], len(r['tasks']), r['units']) for r in rows]}")
 
 
 def _is_running(pid: int) -> bool:

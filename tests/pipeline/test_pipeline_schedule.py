@@ -11,7 +11,7 @@ from rigor.config import load_config
 from rigor.errors import CaptureError
 from rigor.pipeline.prepare import prepare_run
 from rigor.pipeline.run import run_recipe
-from rigor.pipeline.schedule import DEVICE_SLOTS, Scheduler, thread_launcher
+from rigor.pipeline.schedule import DEVICE_SLOTS, Scheduler, batch_label, thread_launcher, units_of_task_run
 
 TINY = {"render.width_px": 128, "render.height_px": 96, "predictor.simulated.process_width_px": 84,
         "predictor.simulated.process_height_px": 56, "predictor.kind": "simulated", "masker.kind": "oracle"}
@@ -94,16 +94,17 @@ def test_first_failure_is_raised_and_dependents_never_start():
 
 def test_pipelined_and_barrier_runs_write_the_same_bytes(small_capture, tmp_path):
     outs = {}
-    for mode in ("barrier", "pipelined"):
-        outs[mode] = tmp_path / mode
-        cfg = load_config("fast", None, {**TINY, "schedule.mode": mode})
-        run_recipe(prepare_run(small_capture, outs[mode], cfg))
-    files = sorted(p.name for p in (outs["barrier"] / "reconstruction").iterdir() if p.name != "report.html")
+    for mode, batch in (("barrier", 4), ("pipelined", 4), ("pipelined", 1)):
+        outs[mode, batch] = tmp_path / f"{mode}-{batch}"
+        cfg = load_config("fast", None, {**TINY, "schedule.mode": mode, "schedule.batch_units": batch})
+        run_recipe(prepare_run(small_capture, outs[mode, batch], cfg))
+    ref = outs["barrier", 4]
+    files = sorted(p.name for p in (ref / "reconstruction").iterdir() if p.name != "report.html")
     assert "reconstruction.ply" in files and "loops.csv" in files
-    for name in files:  # report.html holds the run's timings
-        a = (outs["barrier"] / "reconstruction" / name).read_bytes()
-        assert a == (outs["pipelined"] / "reconstruction" / name).read_bytes(), name
-    assert (outs["barrier"] / "eval" / "metrics.json").read_bytes() == (outs["pipelined"] / "eval" / "metrics.json").read_bytes()
+    for other in (outs["pipelined", 4], outs["pipelined", 1]):
+        for name in files:  # report.html holds the run's timings
+            assert (ref / "reconstruction" / name).read_bytes() == (other / "reconstruction" / name).read_bytes(), name
+        assert (ref / "eval" / "metrics.json").read_bytes() == (other / "eval" / "metrics.json").read_bytes()
 
 
 def test_after_puts_a_unit_right_behind_another_in_its_lane():
@@ -117,3 +118,60 @@ def test_after_puts_a_unit_right_behind_another_in_its_lane():
     order = [name for name, t0, _ in sorted(rec.spans, key=lambda x: x[1])]
     assert order.index("j") < order.index("p2") and order.index("j") < order.index("p3"), order
     assert s.result(joint) == ("j", ())
+
+
+class CountingLauncher:
+    """A thread launcher that records each launch's name."""
+
+    def __init__(self, workers: int):
+        self.names, self._launch, self.close = [], *thread_launcher(workers)
+
+    def __call__(self, stage, fn, args):
+        self.names.append(stage)
+        return self._launch(stage, fn, args)
+
+
+def test_ready_units_start_in_batches_that_leave_no_slot_idle():
+    rec, launch = Recorder(), CountingLauncher(4)
+    s = Scheduler(launch, cpu_workers=2, batch=4)
+    gate = s.submit("retrieve", rec.unit("gate", 0.05))  # everything below waits for it
+    renders = [s.submit("render", rec.unit("render", 0.01), c, gate) for c in range(8)]
+    graph = s.submit("graph", rec.unit("graph", 0.01), gate)
+    s.wait_all()
+    launch.close()
+    # 8 renders ready on 2 free slots: 4 + 4 (each slot its share); the graph is never batched
+    assert sorted(launch.names) == sorted(["retrieve", "render[4]", "render[4]", "graph"]), launch.names
+    assert [s.result(r)[1][0] for r in renders] == list(range(8))  # every unit its own result
+    assert s.result(graph)[0] == "graph"
+    assert sum(units_of_task_run(f"{name}-{i}") for i, name in enumerate(launch.names)) == 10
+
+
+def test_two_ready_units_on_two_free_slots_run_apart():
+    launch = CountingLauncher(4)
+    s = Scheduler(launch, cpu_workers=2, batch=4)
+    both = [s.submit("align", Recorder().unit("align", 0.01), k) for k in range(2)]
+    s.wait_all()
+    launch.close()
+    assert launch.names == ["align", "align"] and all(s.result(n)[0] == "align" for n in both)
+
+
+def test_a_failing_unit_fails_its_batch_with_its_own_error():
+    launch = CountingLauncher(2)
+    s = Scheduler(launch, cpu_workers=1, batch=4)
+
+    def bad(c):
+        raise CaptureError(f"chunk {c}: truncated PNG")
+
+    first = s.submit("describe", Recorder().unit("describe", 0.05))  # holds the one slot
+    units = [s.submit("render", bad if c == 2 else Recorder().unit("render", 0.01), c) for c in range(4)]
+    with pytest.raises(CaptureError, match="chunk 2: truncated"):
+        s.wait_all()
+    launch.close()
+    assert launch.names == ["describe", "render[4]"] and first.value[0] == "describe"
+    assert all(u.done for u in units)
+
+
+def test_batch_label_names_stages_once_and_counts_units():
+    assert batch_label(["align", "repair", "align"]) == "align+repair[3]"
+    assert units_of_task_run("align+repair[3]-17") == 3 and units_of_task_run("graph-0") == 1
+    assert units_of_task_run("render[4]") == 4
