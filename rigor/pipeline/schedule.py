@@ -96,9 +96,9 @@ def batch_label(stages: list[str]) -> str:
 
 
 def units_of_task_run(name: str) -> int:
-    """The number of units a launch named ``name`` ran (a Prefect task run's name, ``align+repair[4]-17``, or
-    a unit's stage, ``graph-0``): what the flow's task runs add up to."""
-    m = re.search(r"\[(\d+)\](-\d+)?$", name)
+    """The number of units a launch named ``name`` ran (a Prefect task run's name, ``align+repair[4]-7fa``, or
+    a unit's stage, ``graph-77c``): what the flow's task runs add up to."""
+    m = re.search(r"\[(\d+)\](-[0-9a-f]+)?$", name)
     return int(m.group(1)) if m else 1
 
 

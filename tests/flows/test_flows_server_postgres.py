@@ -102,7 +102,7 @@ def test_deployment_runs_two_reconstructions_on_postgres(cluster, stack, server_
     assert sorted(r["id"] for r in rows) == sorted(done["units"]), rows
     assert {r["state"] for r in rows} == {"COMPLETED"}, rows
     assert {r["deployment"] for r in rows} == {DEPLOYMENT.split("/")[1]}, rows
-    assert {r["id"]: r["units"] for r in rows} == done["units"], "task runs do not add up to the units"
+    assert {r["id"]: r["units"] for r in rows} == done["units"], [sorted(r["tasks"]) for r in rows]
     assert any("[" in name for r in rows for name in r["tasks"]), "no batch of units ran as one task run"
     names = {r["name"] for r in _query(cluster, "SELECT name FROM deployment")}
     assert {"reconstruct-sequence", "reconstruct-sequence-cpu", "reconstruct-batch", "watch-drop-folder",

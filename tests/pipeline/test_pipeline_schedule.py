@@ -173,5 +173,5 @@ def test_a_failing_unit_fails_its_batch_with_its_own_error():
 
 def test_batch_label_names_stages_once_and_counts_units():
     assert batch_label(["align", "repair", "align"]) == "align+repair[3]"
-    assert units_of_task_run("align+repair[3]-17") == 3 and units_of_task_run("graph-0") == 1
+    assert units_of_task_run("align+repair[3]-7fa") == 3 and units_of_task_run("graph-77c") == 1
     assert units_of_task_run("render[4]") == 4
