@@ -13,7 +13,7 @@ process, for each schedule in ``--modes`` (fresh output directory and store, eve
 - ratio = wall / predictor: 1.0 means the CPU stages are hidden behind the predictor (aim: pipelined <= 1.10).
 
     .venv/bin/python bench/pipeline.py [--capture DIR] [--cache DIR] [--panoramas 120] [--size 256x128]
-        [--latency-s-per-view 0.025] [--modes barrier,pipelined] [--cpu-workers 2]
+        [--latency-s-per-view 0.025] [--modes barrier,pipelined] [--cpu-workers 2] [--batch-units 4]
 
 Prints the date, the machine and one line per schedule.
 """
@@ -73,6 +73,7 @@ def run_once(capture: Path, out: Path, mode: str, args) -> dict:
     cfg = load_config("fast", None, {**SMALL, "predictor.kind": "simulated", "masker.kind": "oracle",
                                      "predictor.simulated.seed": 0, "schedule.mode": mode,
                                      "schedule.cpu_workers": args.cpu_workers,
+                                     "schedule.batch_units": args.batch_units,
                                      "predictor.simulated.latency_s_per_view": args.latency_s_per_view})
     ctx = prepare_run(capture, out, cfg)
     timed = TimedPredictor(ctx.predictor)
@@ -98,6 +99,7 @@ def main(argv=None) -> int:
     p.add_argument("--latency-s-per-view", type=float, default=0.025, help="predictor stand-in, s per view")
     p.add_argument("--modes", default="barrier,pipelined", help="schedules to run, in this order")
     p.add_argument("--cpu-workers", type=int, default=2, help="schedule.cpu_workers")
+    p.add_argument("--batch-units", type=int, default=4, help="schedule.batch_units (units per launch)")
     p.add_argument("--work", help="parent of the output directories (default: a temporary one)")
     args = p.parse_args(argv)
     capture = demo_capture(args)
