@@ -1,6 +1,7 @@
 """Prefect flows over rigor's stage units (docs/architecture.md §6). Thin: every launch of the scheduler (a
-unit, or a batch of up to ``schedule.batch_units`` ready per-block units) becomes one task run; reuse, locking and corruption checks live in the artifact store (content keys, never the run id),
-so Prefect's own result cache is not used for artifacts (NO_CACHE; results are small JSON references)."""
+unit, or a batch of up to ``schedule.batch_units`` ready per-block units) becomes one task run; reuse,
+locking and corruption checks live in the artifact store (content keys, never the run id), so Prefect's own
+result cache is not used for artifacts (NO_CACHE; results are small JSON references)."""
 from __future__ import annotations
 
 import os

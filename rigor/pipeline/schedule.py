@@ -12,18 +12,20 @@ unit's result) or a list / dict of them, and the unit starts once every one of t
 Two lanes: the device lane runs the predictor units (``DEVICE_STAGES``), ``DEVICE_SLOTS`` = 2 at once, so
 that one unit reads its views or stores its prediction while the other's predictor call runs; the calls
 themselves stay one at a time (``RunContext.predict_lock``: one GPU serialises them anyway). The CPU lane runs
-up to ``cpu_workers`` other units at once. Each lane starts its ready units in submission order. Units are started only from the thread that drives the scheduler (the one that calls
-``submit`` / ``result``), so a Prefect flow can submit its tasks from its own thread; a *launcher*
-``launch(stage, fn, args) -> concurrent.futures.Future`` starts one unit (threads here, Prefect tasks in
+up to ``cpu_workers`` other units at once. Each lane starts its ready units in submission order. Units are
+started only from the thread that drives the scheduler (the one that calls ``submit`` / ``result``), so a
+Prefect flow can submit its tasks from its own thread; a *launcher*
+``launch(stage, fn, args) -> concurrent.futures.Future`` starts one unit or batch (threads here, Prefect tasks in
 ``flows/reconstruct.py``). Outputs do not depend on the schedule: each unit is a pure function of its inputs.
 
 Batches (``batch`` > 1): a lane with room starts up to ``batch`` ready units of the per-chunk and per-block
 stages (``BATCH_STAGES``) as one launch, run one after the other (:func:`run_batch`), so that the flow pays
-Prefect's cost of a task run (about 20-30 ms of CPU, client and server) once per batch instead of once per
-unit. A lane never batches more than its share of what is ready (``ceil(ready / free slots)``), so a batch
-does not leave a slot idle; the whole-sequence units (retrieve, graph, fuse, ...) always start alone. A batch
-that fails fails each of its units with the first unit's error (the run fails on it anyway); every unit that
-finished before it is in the store, so a retry or a rerun reuses it.
+Prefect's cost of a task run (20-35 ms of CPU, client and server, for trivial units on the 2-core VM) once
+per batch instead of once per unit. A lane never batches more than its share of what is ready
+(``ceil(ready / free slots)``), so a batch does not leave a slot idle; the whole-sequence units (retrieve,
+graph, fuse, ...) always start alone. A batch that fails fails each of its units with the failing unit's
+error (the run fails on it anyway); every unit that finished before it is in the store, so a retry or a
+rerun reuses it.
 """
 from __future__ import annotations
 
