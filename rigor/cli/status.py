@@ -3,7 +3,8 @@
 Works while the run is still going: ``run.json`` is replaced atomically as units progress (at most 0.5 s
 behind), and units still ``pending`` or ``running`` are looked up in the artifact store, so work finished by
 another worker (or by a run that was killed after writing) shows as ``in store``. Only this command's module
-is imported (``rigor.cli.build_parser(only=...)``): a status query during a long run costs ~0.3 s of CPU.
+is imported (``rigor.cli.build_parser(only=...)``), and the pending units are looked up one store folder
+listing at a time (``ArtifactStore.complete_keys``), not one failed read each.
 """
 from __future__ import annotations
 
@@ -29,14 +30,12 @@ def status_report(run_dir: str, store_url: str | None = None) -> dict[str, Any]:
     """The status of a run directory as a plain dict: run fields, units (with ``in_store``), totals."""
     record = runlog.load(run_dir)
     store = _open_store(store_url or record.store)
+    in_store = _in_store(store, [u for u in record.units if u.status in ("pending", "running") and u.key])
     units = []
     for unit in record.units:
         row = unit.model_dump(mode="json")
-        if unit.status in ("pending", "running") and store is not None and unit.key:
-            try:
-                row["in_store"] = store.exists(unit.kind, unit.key)
-            except RigorError:
-                row["in_store"] = False
+        if (unit.kind, unit.key) in in_store:
+            row["in_store"] = in_store[unit.kind, unit.key]
         units.append(row)
     totals = record.totals()
     totals["in_store"] = sum(1 for u in units if u.get("in_store"))
@@ -44,6 +43,25 @@ def status_report(run_dir: str, store_url: str | None = None) -> dict[str, Any]:
             "input_digest": record.input_digest, "store": store_url or record.store,
             "started": record.started, "finished": record.finished, "error": record.error,
             "versions": record.versions, "units": units, "totals": totals}
+
+
+def _in_store(store, units) -> dict[tuple[str, str], bool]:
+    """(kind, key) -> complete in the store, for the units not finished in this record: one
+    ``complete_keys`` per kind (a few hundred folder listings for thousands of pending units). No store:
+    empty; a kind the store cannot answer for: all False."""
+    if store is None:
+        return {}
+    by_kind: dict[str, set[str]] = {}
+    for unit in units:
+        by_kind.setdefault(unit.kind, set()).add(unit.key)
+    out = {}
+    for kind, keys in by_kind.items():
+        try:
+            done = store.complete_keys(kind, keys)
+        except RigorError:
+            done = set()
+        out.update({(kind, key): key in done for key in keys})
+    return out
 
 
 def _open_store(url: str | None):

@@ -22,7 +22,7 @@ import logging
 import re
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any, Literal
 
@@ -99,6 +99,24 @@ class ArtifactStore:
     def exists(self, kind: str, key: str) -> bool:
         """True when ``kind/key`` is complete (marker present); does not verify checksums."""
         return self.get(kind, key) is not None
+
+    def complete_keys(self, kind: str, keys: Iterable[str]) -> set[str]:
+        """Those of ``keys`` whose ``kind`` artifact is complete (its marker or JSON file is there, as
+        :meth:`exists` asks, but the marker is not read): one listing per ``<kind>/<key[:2]>`` folder, then a marker check only for the zarr
+        groups that are there. For thousands of keys, as ``rigor status`` asks during a long run, this is
+        a few hundred listings instead of two failed reads per missing key."""
+        wanted: dict[str, list[str]] = {}
+        for key in keys:
+            self._path(kind, key, "json")  # validates the id
+            wanted.setdefault(key[:2], []).append(key)
+        found = set()
+        for prefix, group in wanted.items():
+            names = self.fs.listdir(self.fs.join(kind, prefix))
+            for key in group:
+                if f"{key}.json" in names or (f"{key}.zarr" in names and self.fs.exists(
+                        f"{self._path(kind, key, 'zarr')}/{MARKER}")):
+                    found.add(key)
+        return found
 
     def is_valid(self, kind: str, key: str, *, full: bool = True) -> bool:
         """True when the artifact exists and (``full``) every checksum verifies; a bad one is quarantined."""

@@ -116,6 +116,21 @@ class StoreFS:
     def exists(self, path: str) -> bool:
         return os.path.exists(path) if self.is_local else self.fs.exists(path)
 
+    def listdir(self, path: str) -> set[str]:
+        """The names (not paths) directly below the folder ``path``; empty when it does not exist. One
+        ``os.scandir`` locally, one listing request on an object store."""
+        if self.is_local:
+            try:
+                with os.scandir(path) as entries:
+                    return {e.name for e in entries}
+            except (FileNotFoundError, NotADirectoryError):
+                return set()
+        self.fs.invalidate_cache(path)  # s3fs keeps listings: another worker may have written since
+        try:
+            return {p.rstrip("/").rsplit("/", 1)[-1] for p in self.fs.ls(path, detail=False)}
+        except FileNotFoundError:
+            return set()
+
     def read_text(self, path: str) -> str:
         if self.is_local:
             return Path(path).read_text()

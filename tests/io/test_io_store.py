@@ -123,6 +123,27 @@ def test_remote_store_without_marker_is_not_there():
     assert store.read(ref)[0]["x"].shape == (5,)
 
 
+def test_complete_keys_agrees_with_exists(store):
+    """The batched lookup `rigor status` uses: complete zarr and JSON artifacts, not a group without its
+    marker, not a missing key, nor one of another kind; keys sharing a folder prefix included."""
+    keys = [_key(f"c{i}") for i in range(40)]
+    for i, key in enumerate(keys[:12]):
+        if i % 3 == 0:
+            store.write_json("predict", key, {"i": i})
+        else:
+            store.write("predict", key, {"x": np.arange(i)}, {})
+    store.write("align", keys[20], {"x": np.arange(3)}, {})
+    half = keys[1]
+    store.fs.remove(f"{store.fs.root}/predict/{half[:2]}/{half}.zarr/.complete")
+    found = store.complete_keys("predict", keys)
+    assert found == {k for k in keys if store.exists("predict", k)}
+    assert found == set(keys[:12]) - {half}
+    assert store.complete_keys("align", keys) == {keys[20]}
+    assert store.complete_keys("nothing", keys) == set()
+    with pytest.raises(ArtifactError, match="bad artifact id"):
+        store.complete_keys("predict", ["not-hex"])
+
+
 def test_compute_or_reuse_runs_once_then_reuses(store):
     calls = []
 
