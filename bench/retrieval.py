@@ -2,6 +2,12 @@
 
 Usage: ``python bench/retrieval.py [P] [D ...]`` (default P=2000, D=8448 and 256). Prints time, the ratio
 (target <= 1.5x) and the peak traced memory (numpy allocations via tracemalloc, the input excluded).
+
+``python bench/retrieval.py --desc FILE.npy [--set key=value ...]``: the cyclic retrieval alone on saved
+(P, 4, D) descriptors (e.g. a long walk's), default config plus the overrides: process CPU, wall, the peak
+RSS of the process above the loaded descriptors, the candidates and a sha256 of them (compare two versions
+of the code with ``PYTHONPATH``); ``--trace`` adds the peak traced memory (tracemalloc slows the NMS loop, so
+the times of a traced run are not comparable).
 """
 from __future__ import annotations
 
@@ -35,7 +41,32 @@ def measure(fn):
     return out, dt, peak
 
 
+def on_saved(path: str, sets: list[str], trace: bool) -> None:
+    import hashlib
+    import json
+    import resource
+
+    desc = np.load(path)
+    cfg = RetrievalConfig(**{k: json.loads(v) for k, v in (x.split("=", 1) for x in sets)})
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    c0, t0 = time.process_time(), time.perf_counter()
+    if trace:
+        cands, _, peak = measure(lambda: cyclic_candidates(desc, cfg))
+    else:
+        cands, peak = cyclic_candidates(desc, cfg), None
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    digest = hashlib.sha256(json.dumps([c.to_json() for c in cands]).encode()).hexdigest()[:16]
+    print(json.dumps({"desc": path, "panoramas": len(desc), "cpu_s": round(cpu, 2), "wall_s": round(wall, 2),
+                      "peak_rss_above_desc_mib": round((rss - rss0) / 1024, 1),
+                      "peak_traced_mib": None if peak is None else round(peak / 2**20, 1),
+                      "candidates": len(cands), "sha256": digest, "sets": sets}))
+
+
 def main() -> None:
+    if len(sys.argv) > 2 and sys.argv[1] == "--desc":
+        rest = sys.argv[3:]
+        return on_saved(sys.argv[2], [x for x in rest if x not in ("--set", "--trace")], "--trace" in rest)
     P = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
     dims = [int(d) for d in sys.argv[2:]] or [8448, 256]
     cfg = RetrievalConfig()

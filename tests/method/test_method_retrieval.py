@@ -160,3 +160,37 @@ def test_retrieve_applies_the_budget_after_the_nms():
     assert [(c.pano_a, c.pano_b) for c in unbounded] == [(10, 250), (60, 251), (110, 252)]
     assert retrieve(desc, RetrievalConfig()) == unbounded[:2]  # default: 2 per 25 panoramas
     assert retrieve(desc, RetrievalConfig(max_per_window=2, window_panoramas=1)) == unbounded
+
+
+def test_score_bands_give_the_same_candidates_in_bounded_memory(monkeypatch):
+    """More passing pairs than ``max_pairs_in_memory``: the search runs once per score band, best first, and
+    the NMS goes on across bands; the candidates are those of one pass, bit for bit. Bands never split equal
+    scores, and every band but a single bin's holds at most the bound."""
+    import rigor.method.loops.retrieval as R
+
+    desc = random_desc(60, D=8)
+    cfg = RetrievalConfig(min_gap_panoramas=5, mean_threshold=0.1, min_view_score=-0.2, min_support_views=3,
+                          nms_panoramas=2, block_rows=32)
+    one_pass = cyclic_candidates(desc, cfg)
+    sizes = []
+    real = R._nms_band
+    monkeypatch.setattr(R, "_nms_band", lambda nms, cols: sizes.append(sum(len(c[0]) for c in cols))
+                        or real(nms, cols))
+    assert cyclic_candidates(desc, cfg) == one_pass and len(sizes) == 1
+    n_pairs = sizes[0]
+    assert n_pairs > 300 and len(one_pass) > 20  # many pairs, many suppressed, many kept
+    for cap in (1, 37, n_pairs // 3):
+        sizes.clear()
+        assert cyclic_candidates(desc, cfg.model_copy(update={"max_pairs_in_memory": cap})) == one_pass
+        assert sum(sizes) == n_pairs and len(sizes) > 1
+        assert max(sizes) <= max(cap, 1) or cap == 1
+    # ties: equal scores fall in one bin; a higher bin holds higher scores only
+    mean = np.array([0.5, 0.5, 0.50000006, 0.9, 1.0000001], np.float32)
+    bins = R._score_bin(mean, 0.1)
+    assert bins[0] == bins[1] and list(bins) == sorted(bins) and bins[-1] == R.SCORE_BINS - 1
+    hist = np.zeros(R.SCORE_BINS, np.int64)
+    hist[[3, 9, 10, 400, 60000]] = [5, 2, 2, 9, 1]
+    bands = R._bands(hist, 4)
+    assert bands[0][1] == R.SCORE_BINS and bands[-1][0] == 0
+    assert all(a[0] == b[1] for a, b in zip(bands, bands[1:]))  # contiguous, from the top down
+    assert [int(hist[lo:hi].sum()) for lo, hi in bands] == [1, 9, 4, 5]

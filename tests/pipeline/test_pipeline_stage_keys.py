@@ -115,6 +115,8 @@ def test_keys_equal_the_hand_kept_ones_of_earlier_stores(preset):
         d = getattr(cfg, section).model_dump(mode="json")
         if section == "predictor":  # added since, and never in a key (NOT_IN_KEY): earlier stores stay valid
             d["simulated"].pop("latency_s_per_view")
+        if section == "retrieval":  # the same (a memory bound of the search, the same candidates)
+            d.pop("max_pairs_in_memory")
         return d
 
     backend = {"kind": "x"}
