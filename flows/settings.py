@@ -36,6 +36,11 @@ QUIET_DEFAULTS = {
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "200",
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_READ_BATCH_SIZE": "200",
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "1",
+    # The embedded server would also keep every event (2-3 a task run, each with its related resources and
+    # eight indexes: two thirds of prefect.db, 20 of 30 MB per 1,000 task runs, written after the flow has
+    # moved on). Task runs and their states are recorded by the service above either way; only the event
+    # feed and automations read this table, and neither exists for a temporary server.
+    "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_ENABLED": "false",
 }
 
 
