@@ -16,8 +16,11 @@ old run first). While it runs, every 0.5 s the RSS of the process tree is sample
 and CPU time, as the wall time on a loaded machine is mostly waiting for a core). Printed per run and
 written to ``DIR/scale.json``: wall; CPU time (user + system of the run and the processes it waited for, the
 Prefect server among them, from ``os.wait4``: the ``rigor status`` calls are not in it); peak RSS of the tree
-and of the run process, the peak outside the fusion and evaluation units (the issue's "without the output cloud") and
-during retrieval; units by status and (flow) the Prefect task runs of the flow run in
+and of the run process, the peak without the output cloud (the issue's: outside the fusion, export and
+evaluation units, and before the last other unit ended, since the run's outputs are written from the cloud
+after its units; until 2026-12-25 the time after the units counted too), the stages it happened in, the peak
+while each stage had a unit running (the highest six) and during retrieval; units by status and (flow) the
+Prefect task runs of the flow run in
 ``$PREFECT_HOME/prefect.db``; store size and file count; ``rigor status`` latency (median, max); the ATE.
 """
 from __future__ import annotations
@@ -119,20 +122,46 @@ def _unit_windows(record: dict, stages) -> list[tuple[float, float]]:
     return out
 
 
-def _peak(samples, windows, inside: bool) -> int:
+def _peak(samples, windows, inside: bool, until: float | None = None) -> int:
     def within(t):
         return any(a - 0.5 <= t <= b + 0.5 for a, b in windows)
-    vals = [tree for t, tree, _ in samples if within(t) == inside]
+    vals = [tree for t, tree, _ in samples if within(t) == inside and (until is None or t <= until + 0.5)]
     return max(vals, default=0)
 
 
-def _peak_stages(samples, record: dict) -> list[str]:
-    """The stages whose units ran at the moment of the tree's peak RSS (none: between units, or after them)."""
-    t_peak = max(samples, key=lambda s: s[1])[0]
+def _without_cloud(samples, record: dict) -> tuple[int, float | None]:
+    """The peak tree RSS outside the cloud stages' units and before the last other unit ended (after it, the
+    run writes its outputs from the cloud), and that last end."""
+    others = _unit_windows(record, {u["stage"] for u in record["units"]} - set(CLOUD_STAGES))
+    last = max((b for _, b in others), default=None)
+    return _peak(samples, _unit_windows(record, CLOUD_STAGES), False, last), last
+
+
+def _peak_stages(samples, record: dict, exclude=(), until: float | None = None) -> list[str]:
+    """The stages whose units ran at the moment of the tree's peak RSS (none: between units, or after them);
+    with ``exclude`` and ``until``, of the peak outside those stages' units and before ``until``."""
+    windows = _unit_windows(record, exclude)
+    outside = [s for s in samples if not any(a - 0.5 <= s[0] <= b + 0.5 for a, b in windows)
+               and (until is None or s[0] <= until + 0.5)] or samples
+    t_peak = max(outside, key=lambda s: s[1])[0]
     stages = {stage for stage in {u["stage"] for u in record["units"]}
               if any(a - 0.5 <= t_peak <= b + 0.5 for a, b in _unit_windows(record, (stage,)))}
     last = max((b for _, b in _unit_windows(record, {u["stage"] for u in record["units"]})), default=t_peak)
     return sorted(stages) or (["after the units"] if t_peak > last else ["between units"])
+
+
+def _after_units(samples, record: dict) -> int:
+    """The peak tree RSS after the last unit ended (the run's outputs written from the cloud)."""
+    last = max((b for _, b in _unit_windows(record, {u["stage"] for u in record["units"]})), default=None)
+    return max((tree for t, tree, _ in samples if last is not None and t > last), default=0)
+
+
+def _stage_peaks(samples, record: dict, top: int = 6) -> dict[str, float]:
+    """The highest tree RSS (GiB) sampled while each stage had a unit running, the ``top`` highest stages
+    (units of several stages overlap in the pipelined schedule: a stage's peak may be another's)."""
+    stages = {u["stage"] for u in record["units"]}
+    peaks = {stage: _peak(samples, _unit_windows(record, (stage,)), True) for stage in stages}
+    return {k: round(v / 2**30, 3) for k, v in sorted(peaks.items(), key=lambda kv: -kv[1])[:top]}
 
 
 def prefect_task_runs() -> dict | None:
@@ -172,6 +201,9 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
     if rc != 0:
         raise SystemExit(f"{mode} run failed (exit {rc}): see {log.name}")
     record = json.loads((run_dir / "run.json").read_text())
+    (run_dir.parent / f"{run_dir.name}.rss.json").write_text(json.dumps(  # the timeline, for a later look
+        {"samples": [[t, tree, main] for t, tree, main in sampler.samples],
+         "units": [[u["name"], u.get("started"), u.get("finished")] for u in record["units"]]}))
     counts: dict[str, int] = {}
     for u in record["units"]:
         counts[u["status"]] = counts.get(u["status"], 0) + 1
@@ -183,11 +215,14 @@ def run_one(capture: Path, run_dir: Path, mode: str, args) -> dict:
             "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
             "peak_rss_tree_gib": round(max(s[1] for s in sampler.samples) / gib, 3),
             "peak_rss_main_gib": round(max(s[2] for s in sampler.samples) / gib, 3),
-            "peak_rss_without_cloud_gib": round(_peak(sampler.samples, _unit_windows(record, CLOUD_STAGES),
-                                                      False) / gib, 3),
+            "peak_rss_without_cloud_gib": round(_without_cloud(sampler.samples, record)[0] / gib, 3),
             "peak_rss_retrieval_gib": round(_peak(sampler.samples, _unit_windows(record, ("retrieve",)),
                                                   True) / gib, 3),
             "peak_during": _peak_stages(sampler.samples, record),
+            "peak_without_cloud_during": _peak_stages(sampler.samples, record, CLOUD_STAGES,
+                                                      _without_cloud(sampler.samples, record)[1]),
+            "peak_rss_after_units_gib": round(_after_units(sampler.samples, record) / gib, 3),
+            "peak_rss_by_stage_gib": _stage_peaks(sampler.samples, record),
             "units": len(record["units"]), "unit_status": counts,
             "prefect": prefect_task_runs() if mode == "flow" else None,
             "store_gib": round(sum(p.stat().st_size for p in files) / gib, 3), "store_files": len(files),
