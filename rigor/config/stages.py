@@ -68,8 +68,8 @@ class RetrievalConfig(Section):
     block_rows: int = Field(1024, ge=16, description="rows per block of the blocked similarity computation")
     max_pairs_in_memory: int = Field(
         2_000_000, ge=1, json_schema_extra=NOT_IN_KEY,
-        description="cyclic: passing pairs held at once before the NMS (about 30 bytes each); more, and the "
-        "search runs again over score bands from the best down, the same candidates in bounded memory")
+        description="cyclic: passing pairs held at once before the NMS (about 50 bytes each while sorted); more, "
+        "and the search runs again over score bands from the best down, the same candidates in bounded memory")
     max_per_window: int | None = Field(
         2, ge=1, description="verification budget: at most this many candidates (best scores first) whose later "
         "panorama lies in each window of window_panoramas consecutive panoramas, so that the joint predictions "
