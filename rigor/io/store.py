@@ -31,7 +31,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from rigor.errors import ArtifactError
 from rigor.io.store_fs import StoreFS
-from rigor.io.store_keys import array_digest, canonical_json, chunks_for, make_key
+from rigor.io.store_keys import (NAME, array_digest, canonical_json, check_arrays, check_json, chunks_for,
+                                 make_key)
 from rigor.io.store_lease import cas_lease, settle_lease
 from rigor.io.store_lock import local_lock
 
@@ -39,7 +40,6 @@ log = logging.getLogger(__name__)
 
 FORMAT = "rigor.artifact/1"
 MARKER = ".complete"
-_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
 Arrays = dict[str, np.ndarray]
 __all__ = ["ArtifactRef", "ArtifactStore", "array_digest", "canonical_json", "chunks_for", "make_key"]
 
@@ -67,7 +67,7 @@ class ArtifactStore:
 
     # --- paths ----------------------------------------------------------------------------------------
     def _path(self, kind: str, key: str, fmt: str) -> str:
-        if not _NAME.match(kind) or not re.fullmatch(r"[0-9a-f]{8,64}", key):
+        if not NAME.match(kind) or not re.fullmatch(r"[0-9a-f]{8,64}", key):
             raise ArtifactError(f"bad artifact id {kind!r}/{key!r}: kind must be [A-Za-z0-9_.-]+, "
                                 "key a hex digest from make_key")
         return self.fs.join(kind, key[:2], f"{key}.{fmt}")
@@ -102,9 +102,10 @@ class ArtifactStore:
 
     def complete_keys(self, kind: str, keys: Iterable[str]) -> set[str]:
         """Those of ``keys`` whose ``kind`` artifact is complete (its marker or JSON file is there, as
-        :meth:`exists` asks, but the marker is not read): one listing per ``<kind>/<key[:2]>`` folder, then a marker check only for the zarr
-        groups that are there. For thousands of keys, as ``rigor status`` asks during a long run, this is
-        a few hundred listings instead of two failed reads per missing key."""
+        :meth:`exists` asks, but the marker is not read): one listing per ``<kind>/<key[:2]>`` folder, then
+        a marker check only for the zarr groups that are there. For the thousands of pending keys that
+        ``rigor status`` asks about during a long run, an object store answers a few hundred listings
+        instead of two failed reads per missing key (on a local folder the two cost about the same)."""
         wanted: dict[str, list[str]] = {}
         for key in keys:
             self._path(kind, key, "json")  # validates the id
@@ -144,13 +145,13 @@ class ArtifactStore:
         if existing is not None:
             return existing
         final = self._path(kind, key, "zarr")
-        arrays = _check_arrays(kind, arrays)
+        arrays = check_arrays(kind, arrays)
         attrs = dict(attrs or {})
-        _check_json(kind, attrs)
+        check_json(kind, attrs)
         checks = {name: array_digest(a) for name, a in arrays.items()}
         summ = {"arrays": {n: {"shape": list(a.shape), "dtype": a.dtype.str} for n, a in arrays.items()},
                 **(summary or {})}
-        _check_json(kind, summ)
+        check_json(kind, summ)
         if self.fs.exists(final):  # a leftover without marker (crash on an object store)
             self.fs.quarantine(final, "incomplete artifact found before rewrite")
         target = (self.fs.join(kind, key[:2], f".tmp-{key}-{uuid.uuid4().hex[:8]}.zarr")
@@ -179,7 +180,7 @@ class ArtifactStore:
         if existing is not None:
             return existing
         path = self._path(kind, key, "json")
-        _check_json(kind, obj)
+        check_json(kind, obj)
         body = canonical_json(obj)
         doc = {"format": FORMAT, "kind": kind, "key": key, "sha256": hashlib.sha256(body.encode()).hexdigest(),
                "summary": dict(summary or {}), "data": obj}
@@ -281,22 +282,3 @@ class ArtifactStore:
                 return self.get(kind, key), False  # type: ignore[return-value]
             return self.write_json(kind, key, fn()), True
 
-
-def _check_arrays(kind: str, arrays: Arrays) -> Arrays:
-    out = {}
-    for name, a in arrays.items():
-        if not _NAME.match(name):
-            raise ArtifactError(f"{kind}: array name {name!r} must match [A-Za-z0-9_.-]+")
-        a = np.asarray(a)
-        if a.dtype.kind not in "biufc":
-            raise ArtifactError(f"{kind}: array {name!r} has dtype {a.dtype}; only numeric/bool arrays "
-                                "are stored (no objects, no pickles): put strings into attrs")
-        out[name] = a
-    return out
-
-
-def _check_json(kind: str, obj: Any) -> None:
-    try:
-        canonical_json(obj)
-    except (TypeError, ValueError) as exc:
-        raise ArtifactError(f"{kind}: attrs/summary must be plain JSON without NaN ({exc})") from exc

@@ -1,4 +1,4 @@
-"""Cache keys and checksums of the artifact store (pure functions, no IO).
+"""Cache keys, checksums and the checks of what may be stored, for the artifact store (pure functions, no IO).
 
 A unit's key is the sha256 of canonical JSON over its stage, code version, config section, backend identity
 and input keys (docs/architecture.md §6): never a run id, a path or a clock.
@@ -8,6 +8,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,7 @@ from rigor.errors import ArtifactError
 
 ROW_CHUNK_BYTES = 256 * 1024  # a leading-axis item at least this big is its own chunk
 TARGET_CHUNK_BYTES = 4 * 1024 * 1024
+NAME = re.compile(r"^[A-Za-z0-9_.-]+$")  # an artifact kind or array name
 
 
 def canonical_json(obj: Any) -> str:
@@ -71,3 +73,25 @@ def chunks_for(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
     row_bytes = itemsize * math.prod(shape[1:])
     rows = 1 if row_bytes >= ROW_CHUNK_BYTES else min(shape[0], TARGET_CHUNK_BYTES // max(row_bytes, 1))
     return tuple(max(1, d) for d in (rows, *shape[1:]))
+
+
+def check_arrays(kind: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``arrays`` as numpy arrays; raises :class:`ArtifactError` for a bad name or a non-numeric dtype."""
+    out = {}
+    for name, a in arrays.items():
+        if not NAME.match(name):
+            raise ArtifactError(f"{kind}: array name {name!r} must match [A-Za-z0-9_.-]+")
+        a = np.asarray(a)
+        if a.dtype.kind not in "biufc":
+            raise ArtifactError(f"{kind}: array {name!r} has dtype {a.dtype}; only numeric/bool arrays "
+                                "are stored (no objects, no pickles): put strings into attrs")
+        out[name] = a
+    return out
+
+
+def check_json(kind: str, obj: Any) -> None:
+    """Raises :class:`ArtifactError` unless ``obj`` is plain JSON without NaN (:func:`canonical_json`)."""
+    try:
+        canonical_json(obj)
+    except (TypeError, ValueError) as exc:
+        raise ArtifactError(f"{kind}: attrs/summary must be plain JSON without NaN ({exc})") from exc

@@ -1,4 +1,5 @@
-"""Loop retrieval: capture-cyclic four-view scoring (paper §3.4, eq. 2) and the legacy single-view search.
+"""Loop retrieval: capture-cyclic four-view scoring (paper §3.4, eq. 2), its NMS and the verification budget; the
+legacy single-view search is in rigor.method.loops.single_view.
 
 Descriptors: ``desc`` (P, 4, D) float32, one L2-normalised row per view, view v of panorama t at global view id
 ``g = 4 t + v``. For panoramas t < s, ``M(v, u) = <z_t^v, z_s^u>`` and the shift-q diagonal is
@@ -14,15 +15,14 @@ takes the bands best first (:func:`cyclic_candidates`): the same candidates in b
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
 
 import numpy as np
 
 from rigor.config.stages import RetrievalConfig
 from rigor.core.descriptor_scores import (SHIFT_U, SHIFT_V, VIEWS, block_similarity, check_desc,
                                           diagonal_means, pano_blocks)
-from rigor.core.records import JsonRecord
-from rigor.errors import RigorError
+from rigor.method.loops.candidates import LoopCandidate
+from rigor.method.loops.single_view import single_view_candidates
 
 log = logging.getLogger(__name__)
 
@@ -33,31 +33,6 @@ CONFIG_SECTIONS = ("retrieval",)
 NMS_CHUNK = 1 << 16  # pairs converted to Python ints at once by the NMS
 SCORE_BINS = 1 << 16  # score bins of the banded search (cyclic_candidates): bands are whole bins
 SCREEN_SLACK = 1e-4  # >> the float32 rounding between two summation orders of a 4-value mean (~1e-6)
-
-
-@dataclass(frozen=True)
-class LoopCandidate(JsonRecord):
-    """A retrieved panorama pair. ``pano_a`` < ``pano_b`` (earlier, later); ``view_a``/``view_b`` are the
-    representative views (global ids ``4 pano + view``); ``shift`` the cyclic shift q* (single-view mode:
-    ``(view_b - view_a) mod 4``); ``score`` the diagonal mean (single-view: the image similarity);
-    ``view_scores`` the four values of the selected diagonal; ``mode`` "cyclic" or "single_view"."""
-
-    pano_a: int
-    pano_b: int
-    view_a: int
-    view_b: int
-    shift: int
-    score: float
-    view_scores: tuple[float, float, float, float]
-    mode: str
-
-    @property
-    def global_view_a(self) -> int:
-        return VIEWS * self.pano_a + self.view_a
-
-    @property
-    def global_view_b(self) -> int:
-        return VIEWS * self.pano_b + self.view_b
 
 
 def _best_shift(diag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -262,72 +237,6 @@ def capture_nms(cands: list[LoopCandidate], radius: int) -> list[LoopCandidate]:
     a = np.array([c.pano_a for c in ordered], dtype=np.int64)
     b = np.array([c.pano_b for c in ordered], dtype=np.int64)
     return [ordered[i] for i in nms_order(a, b, np.arange(len(ordered)), radius)]
-
-
-def _topk_neighbours(desc: np.ndarray, k: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
-    """The k best inner-product neighbours of every row, self excluded: (N, k) indices and similarities."""
-    N = desc.shape[0]
-    k = min(k, N - 1)
-    idx = np.empty((N, k), dtype=np.int64)
-    sim = np.empty((N, k), dtype=np.float32)
-    for r0, r1 in pano_blocks(0, N, rows):
-        S = desc[r0:r1] @ desc.T
-        S[~np.isfinite(S)] = -np.inf
-        S[np.arange(r1 - r0), np.arange(r0, r1)] = -np.inf  # never the image itself
-        part = np.argpartition(-S, k - 1, axis=1)[:, :k]
-        idx[r0:r1] = part
-        sim[r0:r1] = np.take_along_axis(S, part, axis=1)
-    return idx, sim
-
-
-def single_view_candidates(desc: np.ndarray, cfg: RetrievalConfig) -> list[LoopCandidate]:
-    """Legacy single-view retrieval (DA3-Legacy): ``desc`` (N, D) float32 over global view ids (N = 4P).
-
-    For every image, its ``legacy_top_k`` nearest neighbours by inner product (self excluded) are accepted
-    if ``sim > legacy_threshold`` and ``|i - j| > legacy_min_gap_images``; pairs are deduplicated, sorted
-    by similarity and thinned by the reference's image NMS (radius ``legacy_nms_images``).
-    """
-    desc = np.ascontiguousarray(desc, dtype=np.float32)
-    if desc.ndim != 2 or desc.shape[0] < 2:
-        raise RigorError(f"single-view retrieval needs descriptors (N >= 2, D), got {desc.shape}")
-    N = desc.shape[0]
-    idx, sim = _topk_neighbours(desc, cfg.legacy_top_k, cfg.block_rows)
-    best: dict[tuple[int, int], float] = {}
-    ii, kk = np.nonzero((sim > cfg.legacy_threshold) & (np.abs(idx - np.arange(N)[:, None]) > cfg.legacy_min_gap_images))
-    for i, k in zip(ii, kk):
-        pair = (min(int(i), int(idx[i, k])), max(int(i), int(idx[i, k])))
-        best[pair] = max(best.get(pair, -np.inf), float(sim[i, k]))
-    order = sorted(best.items(), key=lambda kv: (-kv[1], kv[0]))
-    kept = _image_nms([p for p, _ in order], cfg.legacy_nms_images, N)
-    cands = [_single_view_candidate(desc, i, j, best[(i, j)]) for i, j in kept]
-    log.info("single-view retrieval: %d images, %d pairs, %d after NMS", N, len(order), len(cands))
-    return cands
-
-
-def _image_nms(pairs: list[tuple[int, int]], r: int, n: int) -> list[tuple[int, int]]:
-    """The reference's image NMS: keep a pair unless an endpoint is suppressed, then suppress
-    ``[i1 - r, min(i1 + r + 1, i2))`` and ``[max(i1 + 1, i2 - r), min(i2 + r + 1, n))``."""
-    suppressed = np.zeros(n, dtype=bool)
-    kept = []
-    for i1, i2 in pairs:
-        if suppressed[i1] or suppressed[i2]:
-            continue
-        kept.append((i1, i2))
-        suppressed[max(0, i1 - r):min(i1 + r + 1, i2)] = True
-        suppressed[max(i1 + 1, i2 - r):min(i2 + r + 1, n)] = True
-    return kept
-
-
-def _single_view_candidate(desc: np.ndarray, i: int, j: int, sim: float) -> LoopCandidate:
-    ta, va = divmod(i, VIEWS)
-    tb, vb = divmod(j, VIEWS)
-    q = (vb - va) % VIEWS
-    vals = (float(sim),) * VIEWS
-    if (tb + 1) * VIEWS <= desc.shape[0]:  # diagnostics: the whole diagonal through (va, vb)
-        A = desc[ta * VIEWS:(ta + 1) * VIEWS]
-        B = desc[tb * VIEWS:(tb + 1) * VIEWS]
-        vals = tuple(float(A[v] @ B[(v + q) % VIEWS]) for v in range(VIEWS))
-    return LoopCandidate(ta, tb, va, vb, q, float(sim), vals, "single_view")
 
 
 def budget(cands: list[LoopCandidate], per_window: int | None, window: int) -> list[LoopCandidate]:
