@@ -1,8 +1,9 @@
 """`rigor status DIR [--json]`: what a run did (or is doing), unit by unit, from its ``run.json``.
 
 Works while the run is still going: ``run.json`` is replaced atomically as units progress (at most 0.5 s
-behind), and units still ``pending`` or ``running`` are looked up in the artifact store, so work finished by
-another worker (or by a run that was killed after writing) shows as ``in store``. Only this command's module
+behind; a record of thousands of units about 1 s per MB of it, about 2 s at 7,535 units), and units still
+``pending`` or ``running`` are looked up in the artifact store, so work finished by another worker (or by a
+run that was killed after writing) shows as ``in store``. Only this command's module
 is imported (``rigor.cli.build_parser(only=...)``), and the pending units are looked up one store folder
 listing at a time (``ArtifactStore.complete_keys``), not one failed read each.
 """

@@ -2,10 +2,12 @@
 
 The file is rewritten atomically (temporary file + ``os.replace``), so ``rigor status`` can read it at any
 moment of a running flow: at once when the run starts, ends or a unit fails, otherwise at most every
-``write_interval_s`` (0.5 s; a timer writes the last change), so that a run of thousands of units does not
-serialise the whole record twice per unit (issue 13). One process owns a RunLog (the flow process); it is safe for
-the threads of a ``ThreadPoolTaskRunner``. Workers in other processes report back to that process instead
-of writing the file themselves.
+``write_interval_s`` (0.5 s; a timer writes the last change), and for a large record at most at
+``WRITE_BYTES_PER_S`` (a 7,535-unit record is about 2 MB: every 2 s), so that a run of thousands of units neither
+serialises the whole record twice per unit nor rewrites megabytes twice a second (issue 13). Each unit is one line
+of JSON, serialised again only when it changed (:class:`_UnitLines`): a write joins the cached lines. One process
+owns a RunLog (the flow process); it is safe for the threads of a ``ThreadPoolTaskRunner``. Workers in other
+processes report back to that process instead of writing the file themselves.
 
 Unit statuses: ``pending`` (planned), ``running`` (started), ``executed`` (computed now), ``reused`` (found
 complete in the artifact store or Prefect's cache), ``failed`` (raised; ``error`` says why).
@@ -108,6 +110,31 @@ class _UnitHandle:
 
 
 WRITE_INTERVAL_S = 0.5
+WRITE_BYTES_PER_S = 1_000_000  # progress writes of a large record: at most this many bytes a second
+
+
+class _UnitLines:
+    """Each unit's line of ``run.json`` (its JSON object), serialised again only when the unit changed: a write
+    of a 7,535-unit record joins cached lines (a few ms) instead of dumping every unit (~90 ms)."""
+
+    def __init__(self) -> None:
+        self._lines: dict[str, str] = {}
+        self._dirty: set[str] = set()
+
+    def changed(self, name: str) -> None:
+        self._dirty.add(name)
+
+    def text(self, record: RunRecord) -> str:
+        """The whole file: the record's fields one per line (indent 1), then ``units``, one unit per line."""
+        for unit in record.units:
+            if unit.name in self._dirty or unit.name not in self._lines:
+                self._lines[unit.name] = json.dumps(unit.model_dump(mode="json"))
+        self._dirty.clear()
+        head = json.dumps(record.model_dump(mode="json", exclude={"units"}), indent=1)
+        if not record.units:
+            return head[:-2] + ',\n "units": []\n}'
+        body = ",\n  ".join(self._lines[u.name] for u in record.units)
+        return f'{head[:-2]},\n "units": [\n  {body}\n ]\n}}'
 
 
 class RunLog:
@@ -126,6 +153,8 @@ class RunLog:
         self._by_name: dict[str, UnitRecord] = {}
         self._timer: threading.Timer | None = None
         self._last_write = 0.0
+        self._last_size = 0
+        self._lines = _UnitLines()
         self._write()
 
     def _write(self) -> None:
@@ -135,13 +164,19 @@ class RunLog:
                 self._timer = None
             self.path.parent.mkdir(parents=True, exist_ok=True)
             tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-            tmp.write_text(json.dumps(self.record.model_dump(mode="json"), indent=1))
+            text = self._lines.text(self.record)
+            tmp.write_text(text)
             os.replace(tmp, self.path)
-            self._last_write = time.monotonic()
+            self._last_write, self._last_size = time.monotonic(), len(text)
 
-    def _changed(self) -> None:
-        """Write now when the last write is older than the interval, else once it is (one timer at a time)."""
-        wait = self._last_write + self.write_interval_s - time.monotonic()
+    def _changed(self, name: str | None = None) -> None:
+        """Unit ``name`` changed (None: the record's own fields). Write now when the last write is older than the
+        interval (longer for a large record: ``WRITE_BYTES_PER_S``), else once it is (one timer at a time)."""
+        if name is not None:
+            self._lines.changed(name)
+        interval = 0.0 if self.write_interval_s <= 0 else max(self.write_interval_s,
+                                                             self._last_size / WRITE_BYTES_PER_S)
+        wait = self._last_write + interval - time.monotonic()
         if wait <= 0:
             self._write()
         elif self._timer is None:
@@ -154,6 +189,7 @@ class RunLog:
         if unit is not None:
             if key:
                 unit.key = key
+                self._lines.changed(name)
             return unit
         stage = name.split("/", 1)[0]
         unit = UnitRecord(name=name, stage=stage, key=key or "", kind=kind or stage)
@@ -186,6 +222,7 @@ class RunLog:
                 unit = self._unit(name, key, kind)
                 if unit.status in ("failed", "running"):
                     unit.status = "pending"
+                    self._lines.changed(name)
             self._changed()
 
     def start_unit(self, name: str, key: str, kind: str | None = None) -> None:
@@ -194,7 +231,7 @@ class RunLog:
             unit = self._unit(name, key, kind)
             unit.status, unit.started, unit.finished, unit.error = "running", utc_now(), None, None
             self._t0[name] = time.perf_counter()
-            self._changed()
+            self._changed(name)
 
     def finish_unit(self, name: str, status: Status = "executed", seconds: float | None = None,
                     error: str | None = None) -> None:
@@ -205,6 +242,7 @@ class RunLog:
             unit.status, unit.finished, unit.error = status, utc_now(), error
             unit.seconds = seconds if seconds is not None else (
                 round(time.perf_counter() - t0, 4) if t0 is not None else None)
+            self._lines.changed(name)
             if status == "failed":
                 self._write()
             else:

@@ -94,6 +94,60 @@ def test_progress_writes_are_throttled_and_the_last_change_lands(tmp_path, monke
     assert rec.status == "completed" and rec.units[-1].status == "running"
 
 
+def test_the_file_is_pydantics_own_dump_of_the_record_after_every_kind_of_change(tmp_path):
+    """Each unit's line is cached (serialised again only when it changed): after every change the file must
+    still say what the record's own model_dump says, one unit per line."""
+    keys = _keys(4)
+    log = RunLog(tmp_path, write_interval_s=0, capture="cap", config={"a": {"b": [1, 2]}})
+
+    def same() -> None:
+        text = (tmp_path / "run.json").read_text()
+        assert json.loads(text) == log.record.model_dump(mode="json")
+        lines = text.splitlines()
+        units = lines[lines.index(' "units": [') + 1:-2] if log.record.units else []
+        assert [json.loads(u.rstrip(",")) for u in units] == [u.model_dump(mode="json") for u in log.record.units]
+
+    same()
+    log.set_pending([(f"predict/block-{i:04d}", k) for i, k in enumerate(keys[:3])])
+    same()
+    log.start_unit("predict/block-0000", keys[0])
+    same()
+    log.finish_unit("predict/block-0000", "executed")
+    same()
+    log.start_unit("predict/block-0001", keys[1])
+    log.finish_unit("predict/block-0001", "failed", error="boom")
+    same()
+    log.set_pending([("predict/block-0001", keys[3]), ("graph", keys[0], "graph")])  # new key, back to pending
+    same()
+    log.start_unit("predict/block-0002", keys[2])
+    log.set_backends({"predictor": {"kind": "simulated"}})
+    same()
+    log.finish_run("failed", "stopped")
+    same()
+    assert runlog.load(tmp_path).units[1].key == keys[3]
+
+
+def test_a_large_record_is_written_at_most_at_the_byte_rate(tmp_path, monkeypatch):
+    monkeypatch.setattr(runlog, "WRITE_BYTES_PER_S", 20_000)  # the record below is ~50 kB: one write per ~2.5 s
+    writes = []
+    real_replace = runlog.os.replace
+    monkeypatch.setattr(runlog.os, "replace", lambda a, b: (writes.append(time.monotonic()), real_replace(a, b)))
+    log = RunLog(tmp_path, write_interval_s=0.05)
+    keys = _keys(1) * 200
+    log.set_pending([(f"render/chunk-{i:04d}", k) for i, k in enumerate(keys)])
+    time.sleep(0.2)  # the timer writes the planned units
+    size = (tmp_path / "run.json").stat().st_size
+    assert size > 40_000
+    n, t0 = len(writes), time.monotonic()
+    while time.monotonic() - t0 < 1.0:
+        log.start_unit("render/chunk-0000", keys[0])
+        log.finish_unit("render/chunk-0000", "executed")
+        time.sleep(0.01)
+    assert len(writes) - n <= 1  # at 0.05 s alone there would be ~20
+    log.finish_run("completed")  # the end is written at once
+    assert runlog.load(tmp_path).status == "completed"
+
+
 def test_load_errors_are_clear(tmp_path):
     with pytest.raises(OutputDirError, match="rigor run directory"):
         runlog.load(tmp_path)
