@@ -10,9 +10,11 @@ from pathlib import Path
 from typing import Callable
 
 from rigor.config import RigorConfig
+from rigor.core.memory import release_free_memory
 from rigor.io.capture import Capture
 from rigor.io.runlog import RunLog
 from rigor.io.store import ArtifactRef, ArtifactStore
+from rigor.pipeline.schedule import BATCH_STAGES
 
 log = logging.getLogger(__name__)
 
@@ -78,4 +80,6 @@ class RunContext:
             self.runlog.finish_unit(name, "failed", time.perf_counter() - t0)
             raise
         self.runlog.finish_unit(name, "executed" if executed else "reused", time.perf_counter() - t0)
+        if executed and stage not in BATCH_STAGES:  # a whole-sequence unit's working set, freed: back to the OS
+            release_free_memory()
         return ref
