@@ -169,11 +169,10 @@ class RunLog:
             os.replace(tmp, self.path)
             self._last_write, self._last_size = time.monotonic(), len(text)
 
-    def _changed(self, name: str | None = None) -> None:
-        """Unit ``name`` changed (None: the record's own fields). Write now when the last write is older than the
-        interval (longer for a large record: ``WRITE_BYTES_PER_S``), else once it is (one timer at a time)."""
-        if name is not None:
-            self._lines.changed(name)
+    def _changed(self) -> None:
+        """Write now when the last write is older than the interval (longer for a large record:
+        ``WRITE_BYTES_PER_S``), else once it is (one timer at a time). A unit's change is marked with
+        ``self._lines.changed(name)`` first."""
         interval = 0.0 if self.write_interval_s <= 0 else max(self.write_interval_s,
                                                              self._last_size / WRITE_BYTES_PER_S)
         wait = self._last_write + interval - time.monotonic()
@@ -231,7 +230,8 @@ class RunLog:
             unit = self._unit(name, key, kind)
             unit.status, unit.started, unit.finished, unit.error = "running", utc_now(), None, None
             self._t0[name] = time.perf_counter()
-            self._changed(name)
+            self._lines.changed(name)
+            self._changed()
 
     def finish_unit(self, name: str, status: Status = "executed", seconds: float | None = None,
                     error: str | None = None) -> None:
