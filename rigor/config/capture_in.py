@@ -42,9 +42,9 @@ class StitchConfig(Section):
 
 class LevelConfig(Section):
     method: Literal["velocity", "window", "smoother", "complementary", "none"] = Field(
-        "smoother", description="velocity = offline smoother of attitude, velocity and IMU bias with a "
-        "walking-speed prior (gtsam, the velocity_* and smoother_* fields; better on steady walks, worse where "
-        "the pace changes: docs/bags.md); window = offline: the "
+        "velocity", description="velocity = offline smoother of attitude, velocity and IMU bias with a "
+        "walking-speed prior (gtsam, the velocity_* and smoother_* fields; better on walks, worse than smoother "
+        "at sharp corners with speed dips and in constant-rate turns: docs/bags.md); window = offline: the "
         "accelerometer averaged over a Gaussian window of window_sigma_s in the gyro-integrated frame "
         "(docs/bags.md); smoother = offline batch smoother of attitude and gyro bias (gtsam, the smoother_* "
         "fields); complementary = the reference's causal filter (tau_s, accel_gate_sigma); none = nominal "
@@ -80,6 +80,10 @@ class LevelConfig(Section):
                                                                 "gravity-direction factors")
     velocity_speed_sigma_mps: float = Field(0.4, gt=0, description="method velocity: spread (m/s) of the "
                                             "horizontal walking speed about its one unknown mean")
+    velocity_speed_walk_mps: float = Field(0.14, ge=0, description="method velocity: the walking speed is one "
+                                           "unknown per node, consecutive ones linked by a random walk of this "
+                                           "density (m/s per sqrt(s)): a person's pace drifts over minutes "
+                                           "(bench/level_walks.py); 0 = one speed for the whole stream")
     velocity_speed_turn_sigma_m: float = Field(0.5, ge=0, description="method velocity: the speed factor's "
                                                "sigma grows by this length (m) times the interval's mean turn "
                                                "rate (rad/s): people slow down in a turn")

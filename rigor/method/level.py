@@ -42,7 +42,7 @@ from rigor.geometry.so3 import so3_exp_batch
 from rigor.method.level_smoother import smoother_gravity
 from rigor.method.level_velocity import velocity_gravity
 
-VERSION = "5"  # 5: the smoother's gyro bias walk 5x the calibration's (level.smoother_gyro_walk_scale)
+VERSION = "6"  # 6: method velocity the default, its walking speed a random walk; 5: the smoother's gyro bias walk 5x
 CONFIG_SECTIONS = ("level",)
 MAX_GYRO_DT_S = 0.1
 

@@ -25,8 +25,10 @@ into the one before), each a pose ``X`` (attitude ``R_nav_imu``, nav z up; posit
   interval's mean acceleration is small, which keeps a smooth motion as precise as with the smoother;
 - per node the walking-speed factor ``sqrt(vx^2 + vy^2 + eps^2) - s`` (eps = ``SPEED_EPS_MPS``), sigma
   ``velocity_speed_sigma_mps + velocity_speed_turn_sigma_m |omega|`` (``|omega|`` the interval's mean gyro
-  rate: people slow down in a turn) under a Huber loss (``velocity_speed_robust``; a stop), ``s`` one unknown
-  speed for the whole stream: a person walks at a roughly steady pace;
+  rate: people slow down in a turn) under a Huber loss (``velocity_speed_robust``; a stop), ``s`` the node's
+  unknown walking speed, consecutive speeds linked by a random walk of ``velocity_speed_walk_mps`` per sqrt(s)
+  (a person's pace drifts over minutes: one speed for a whole walk of minutes reads the drift as tilt);
+  ``velocity_speed_walk_mps`` 0 = one speed for the whole stream;
 - a prior on the first pose: position zero (the gauge), attitude the smoother's with 1 rad (heading).
 
 Solved in three steps: the attitude smoother (:mod:`rigor.method.level_smoother`) for the attitudes and the
@@ -133,12 +135,38 @@ def _build(t, acc, gyro, nodes, R, bias_g, g0, cfg: LevelConfig, noise: ImuNoise
     return graph, init, seg
 
 
+def _add_speeds(graph, values, t: np.ndarray, gyro: np.ndarray, nodes: np.ndarray, cfg: LevelConfig) -> np.ndarray:
+    """Add the walking-speed factors to ``graph`` and the speeds' initial values (each node's horizontal speed
+    in ``values``, the held-attitude solution; their mean for one speed) to ``values``; returns the speed key
+    index of each node. With ``velocity_speed_walk_mps`` > 0 every node has its own speed, consecutive ones
+    linked by a random walk of that density (a person's pace drifts over minutes); 0 = one speed."""
+    import gtsam
+    from gtsam.symbol_shorthand import S, V
+
+    speeds = np.array([np.hypot(*values.atVector(V(n))[:2]) for n in range(len(nodes))])
+    walk = cfg.velocity_speed_walk_mps
+    speed_of = np.arange(len(nodes)) if walk > 0 else np.zeros(len(nodes), dtype=int)
+    for k in np.unique(speed_of):
+        values.insert(S(int(k)), np.array([float(speeds[k] if walk > 0 else speeds.mean())]))
+        if k:
+            sig = walk * np.sqrt(t[nodes[k]] - t[nodes[k - 1]])
+            graph.add(gtsam.BetweenFactorVector(S(int(k) - 1), S(int(k)), np.zeros(1),
+                                                gtsam.noiseModel.Isotropic.Sigma(1, sig)))
+    est = (gtsam.noiseModel.mEstimator.Huber.Create(1.345) if cfg.velocity_speed_robust == "huber"
+           else gtsam.noiseModel.mEstimator.Cauchy.Create(1.0))
+    for n in range(len(nodes)):  # people slow down in a turn: the sigma grows with the turn rate
+        sig = cfg.velocity_speed_sigma_mps + cfg.velocity_speed_turn_sigma_m * _turn_rate(gyro, nodes, n)
+        model = gtsam.noiseModel.Robust.Create(est, gtsam.noiseModel.Isotropic.Sigma(1, sig))
+        graph.add(_speed_factor(model, V(n), S(int(speed_of[n]))))
+    return speed_of
+
+
 def smooth_velocity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: LevelConfig,
                     noise: ImuNoise | None = None) -> dict[str, np.ndarray]:
     """The solution (module docstring): ``nodes`` (N,) sample indices, ``R_nav_imu`` (N, 3, 3), ``v_nav``
     (N, 3) m/s, ``gyro_bias`` (N, 3) rad/s and ``accel_bias`` (N, 3) m/s^2 in force at each node, ``speed``
-    (1,) m/s and ``g0`` (1,) m/s^2. Inputs as :func:`rigor.method.level.complementary_gravity`; ``noise``
-    None = the Hilti rig's. Raises CaptureError for a stream shorter than the smoother's 3 nodes."""
+    (N,) m/s the walking speed at each node and ``g0`` (1,) m/s^2. Inputs as
+    :func:`rigor.method.level.complementary_gravity`; ``noise`` None = the Hilti rig's. Raises CaptureError for a stream shorter than the smoother's 3 nodes."""
     import gtsam
     from gtsam.symbol_shorthand import B, S, V, X
 
@@ -164,21 +192,14 @@ def smooth_velocity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: L
     for n in range(len(nodes)):
         held.add(gtsam.PriorFactorPose3(X(n), gtsam.Pose3(gtsam.Rot3(R0[n]), np.zeros(3)), pin))
     res = gtsam.LevenbergMarquardtOptimizer(held, init, lm).optimize()
-    speeds = [np.hypot(*res.atVector(V(n))[:2]) for n in range(len(nodes))]
-    res.insert(S(0), np.array([float(np.mean(speeds))]))
-    est = (gtsam.noiseModel.mEstimator.Huber.Create(1.345) if cfg.velocity_speed_robust == "huber"
-           else gtsam.noiseModel.mEstimator.Cauchy.Create(1.0))
-    for n in range(len(nodes)):  # people slow down in a turn: the sigma grows with the turn rate
-        sig = cfg.velocity_speed_sigma_mps + cfg.velocity_speed_turn_sigma_m * _turn_rate(w, nodes, n)
-        model = gtsam.noiseModel.Robust.Create(est, gtsam.noiseModel.Isotropic.Sigma(1, sig))
-        graph.add(_speed_factor(model, V(n), S(0)))
+    speed_of = _add_speeds(graph, res, t, w, nodes, cfg)
     res = gtsam.LevenbergMarquardtOptimizer(graph, res, lm).optimize()
     biases = [res.atConstantBias(B(int(s))) for s in seg]
     return {"nodes": nodes, "R_nav_imu": np.stack([res.atPose3(X(n)).rotation().matrix() for n in range(len(nodes))]),
             "v_nav": np.stack([res.atVector(V(n)) for n in range(len(nodes))]),
             "gyro_bias": np.stack([b.gyroscope() for b in biases]),
             "accel_bias": np.stack([b.accelerometer() for b in biases]),
-            "speed": res.atVector(S(0)), "g0": np.array([g0])}
+            "speed": np.array([res.atVector(S(int(k)))[0] for k in speed_of]), "g0": np.array([g0])}
 
 
 def velocity_gravity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, sample_idx: np.ndarray,

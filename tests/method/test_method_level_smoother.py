@@ -80,7 +80,7 @@ def test_gravity_at_dispatches_to_the_smoother():
     t, acc, gyro, _ = _circle(tilt_deg=5.0, radius_m=3.0, speed_mps=1.0, duration_s=4.0)
     i = np.array([0, len(t) - 1])
     np.testing.assert_allclose(gravity_at(t, acc, gyro, i, CFG), smoother_gravity(t, acc, gyro, i, CFG))
-    assert LevelConfig().method == "smoother"  # the default (velocity one setting away: docs/bags.md)
+    assert LevelConfig().method == "velocity"  # the default; the smoother one setting away (docs/bags.md)
 
 
 def test_the_bias_walk_scale_levels_a_whole_walk_better_than_kalibrs_value():

@@ -51,9 +51,9 @@ def _medians(floor1_walk, noise_seed):
 
 def test_velocity_states_absorb_the_walks_sustained_accelerations(floor1_walk):
     """The attitude-only smoother reads the walk's speed changes and its U-turn as tilt, also with an exact
-    IMU; velocity states with the speed prior much less (measured: exact IMU 0.27 deg against 0.39 deg
-    median; Kalibr noise seeds 0-3: 0.46 / 0.27 / 0.31 / 0.28 against 0.37 / 0.48 / 0.57 / 0.40: not on
-    every noise draw)."""
+    IMU; velocity states with the speed prior much less (measured with the drifting pace: exact IMU 0.26 deg
+    against 0.39 deg median; Kalibr noise seeds 0-3: 0.41 / 0.28 / 0.24 / 0.26 against 0.37 / 0.48 / 0.57 /
+    0.40: not on every noise draw; one speed for the stream gave 0.27 and 0.46 / 0.27 / 0.31 / 0.28)."""
     vel, old = _medians(floor1_walk, None)
     assert old > 0.38 and vel < 0.75 * old
     noisy = np.array([_medians(floor1_walk, s) for s in range(4)])
@@ -83,5 +83,24 @@ def test_gravity_at_dispatches_to_the_velocity_smoother():
     i = np.array([0, len(t) - 1])
     np.testing.assert_allclose(gravity_at(t, acc, 0 * acc, i, LevelConfig(method="velocity"), NOISE),
                                velocity_gravity(t, acc, 0 * acc, i, CFG, NOISE))
-    # not the default: worse than the smoother where the pace changes (docs/bags.md, step 4)
-    assert LevelConfig().method == "smoother"
+    assert LevelConfig().method == "velocity"  # the default (docs/bags.md, step 4)
+
+
+def test_a_drifting_walking_pace_levels_a_whole_walk_within_the_aim():
+    """The whole floor-1 GT walk (126 s) with the hand of seed 0 and Kalibr's noise (IMU at 200 Hz): the
+    default (a walking speed per node, linked by a random walk) against one speed for the whole walk and
+    the attitude-only smoother. Measured, noise seeds 0-3, median / p95 (deg): default 0.32 / 0.61, 0.30 /
+    0.83, 0.27 / 0.64, 0.25 / 0.43; one speed 0.30 / 0.57, 0.40 / 0.88, 0.22 / 0.63, 0.45 / 1.34; smoother
+    0.48 / 0.84, 0.48 / 1.01, 0.55 / 1.01, 0.47 / 0.85 (bench/level_walks.py: both GT walks at 1 kHz)."""
+    motion, t, idx, up = handheld_walk(RATE_HZ)
+    assert t[-1] > 120 and LevelConfig().velocity_speed_walk_mps > 0
+    cfgs = (LevelConfig(), LevelConfig(velocity_speed_walk_mps=0.0), LevelConfig(method="smoother"))
+    med, p95 = np.zeros((4, 3)), np.zeros((4, 3))
+    for s in range(4):
+        acc, gyro = synthesize_imu(motion, np.eye(4), t, NOISE, seed=s)
+        for j, cfg in enumerate(cfgs):
+            err = angle_deg(gravity_at(t, acc, gyro, idx, cfg, NOISE), up)
+            med[s, j], p95[s, j] = np.median(err), np.percentile(err, 95)
+    assert np.all(med[:, 0] < med[:, 2]) and np.all(p95[:, 0] < p95[:, 2])  # better than the smoother
+    assert med[:, 0].mean() < 0.7 * med[:, 2].mean() and np.max(p95[:, 0]) < 0.9
+    assert med[:, 0].mean() < 0.9 * med[:, 1].mean() and np.max(p95[:, 0]) < 0.8 * np.max(p95[:, 1])
