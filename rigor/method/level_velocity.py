@@ -166,7 +166,8 @@ def smooth_velocity(t_s: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: L
     """The solution (module docstring): ``nodes`` (N,) sample indices, ``R_nav_imu`` (N, 3, 3), ``v_nav``
     (N, 3) m/s, ``gyro_bias`` (N, 3) rad/s and ``accel_bias`` (N, 3) m/s^2 in force at each node, ``speed``
     (N,) m/s the walking speed at each node and ``g0`` (1,) m/s^2. Inputs as
-    :func:`rigor.method.level.complementary_gravity`; ``noise`` None = the Hilti rig's. Raises CaptureError for a stream shorter than the smoother's 3 nodes."""
+    :func:`rigor.method.level.complementary_gravity`; ``noise`` None = the Hilti rig's. Raises CaptureError
+    for a stream shorter than the smoother's 3 nodes."""
     import gtsam
     from gtsam.symbol_shorthand import B, S, V, X
 
