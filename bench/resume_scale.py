@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine  # noqa: E402
 from scale import SMALL  # noqa: E402
 
-from rigor.io.store import MARKER  # noqa: E402  (the store owns its layout: <kind>/<xx>/<key>.zarr/MARKER)
+from rigor.io.store_layout import MARKER  # noqa: E402  (the store's layout: <kind>/<xx>/<key>.zarr/MARKER)
 
 
 def published(store: Path) -> dict[str, bytes]:

@@ -4,18 +4,22 @@ Works while the run is still going: ``run.json`` is replaced atomically as units
 behind; a record of thousands of units about 1 s per MB of it, about 2 s at 7,535 units), and units still
 ``pending`` or ``running`` are looked up in the artifact store, so work finished by another worker (or by a
 run that was killed after writing) shows as ``in store``. Only this command's module
-is imported (``rigor.cli.build_parser(only=...)``), and the pending units are looked up one store folder
-listing at a time (``ArtifactStore.complete_keys``), not one failed read each.
+is imported (``rigor.cli.build_parser(only=...)``), the record is read as plain JSON
+(``rigor.io.run_file``: no pydantic), and the pending units are looked up one store folder listing at a time
+(``complete_keys``; on a local store without numpy or fsspec: ``rigor.io.store_layout``), not one failed read
+each.
 """
 from __future__ import annotations
 
 import json
+import os
 import sys
 from typing import Any
 
 from rigor.cli.options import add_store_options_arg
 from rigor.errors import RigorError
-from rigor.io import runlog
+from rigor.io.run_file import read_run_json, status_totals
+from rigor.io.store_layout import complete_keys, list_local, local_root
 
 
 def add_parser(sub) -> None:
@@ -29,49 +33,53 @@ def add_parser(sub) -> None:
 
 def status_report(run_dir: str, store_url: str | None = None) -> dict[str, Any]:
     """The status of a run directory as a plain dict: run fields, units (with ``in_store``), totals."""
-    record = runlog.load(run_dir)
-    store = _open_store(store_url or record.store)
-    in_store = _in_store(store, [u for u in record.units if u.status in ("pending", "running") and u.key])
+    record = read_run_json(run_dir)
+    url = store_url or record.get("store")
+    in_store = _in_store(url, [u for u in record["units"] if u["status"] in ("pending", "running") and u["key"]])
     units = []
-    for unit in record.units:
-        row = unit.model_dump(mode="json")
-        if (unit.kind, unit.key) in in_store:
-            row["in_store"] = in_store[unit.kind, unit.key]
+    for unit in record["units"]:
+        row = dict(unit)
+        if (unit["kind"], unit["key"]) in in_store:
+            row["in_store"] = in_store[unit["kind"], unit["key"]]
         units.append(row)
-    totals = record.totals()
+    totals = status_totals(u["status"] for u in units)
     totals["in_store"] = sum(1 for u in units if u.get("in_store"))
-    return {"dir": run_dir, "status": record.status, "capture": record.capture,
-            "input_digest": record.input_digest, "store": store_url or record.store,
-            "started": record.started, "finished": record.finished, "error": record.error,
-            "versions": record.versions, "units": units, "totals": totals}
+    return {"dir": run_dir, "status": record.get("status", "running"), "capture": record.get("capture", ""),
+            "input_digest": record.get("input_digest", ""), "store": url, "started": record.get("started"),
+            "finished": record.get("finished"), "error": record.get("error"),
+            "versions": record.get("versions", {}), "units": units, "totals": totals}
 
 
-def _in_store(store, units) -> dict[tuple[str, str], bool]:
+def _in_store(url: str | None, units: list[dict]) -> dict[tuple[str, str], bool]:
     """(kind, key) -> complete in the store, for the units not finished in this record: one
-    ``complete_keys`` per kind (a few hundred folder listings for thousands of pending units). No store:
-    empty; a kind the store cannot answer for: all False."""
-    if store is None:
+    ``complete_keys`` per kind (a few hundred folder listings for thousands of pending units). No store or
+    no such unit: empty; a store or kind that cannot answer: all False. A local store is listed without
+    opening an ArtifactStore (rigor.io.store_layout: no numpy, pydantic or fsspec to import)."""
+    if not url or not units:
         return {}
     by_kind: dict[str, set[str]] = {}
     for unit in units:
-        by_kind.setdefault(unit.kind, set()).add(unit.key)
+        by_kind.setdefault(unit["kind"], set()).add(unit["key"])
+    complete = _complete_keys(url)
     out = {}
     for kind, keys in by_kind.items():
         try:
-            done = store.complete_keys(kind, keys)
+            done = complete(kind, keys) if complete else set()
         except RigorError:
             done = set()
         out.update({(kind, key): key in done for key in keys})
     return out
 
 
-def _open_store(url: str | None):
-    if not url:
-        return None
-    from rigor.io.store import ArtifactStore  # zarr/fsspec only when a store is named
+def _complete_keys(url: str):
+    """``complete_keys(kind, keys)`` of the store at ``url``; None when it cannot be opened."""
+    root = local_root(url)
+    if root is not None:
+        return lambda kind, keys: complete_keys(root, kind, keys, list_local, os.path.exists)
+    from rigor.io.store import ArtifactStore  # zarr/fsspec only for a store that needs them
 
     try:
-        return ArtifactStore(url)
+        return ArtifactStore(url).complete_keys
     except RigorError:
         return None
 

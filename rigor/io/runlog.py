@@ -28,11 +28,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from rigor.errors import OutputDirError
+from rigor.io.run_file import not_a_record, not_found, run_json_path, status_totals
 
 RUN_FORMAT = "rigor.run/1"
 Status = Literal["pending", "running", "executed", "reused", "failed"]
-STATUSES: tuple[str, ...] = ("executed", "reused", "running", "pending", "failed")
 
 
 def utc_now() -> str:
@@ -83,23 +82,18 @@ class RunRecord(BaseModel):
 
     def totals(self) -> dict[str, int]:
         """Count of units per status (every status present, zero if none)."""
-        counts = dict.fromkeys(STATUSES, 0)
-        for unit in self.units:
-            counts[unit.status] += 1
-        return counts
+        return status_totals(unit.status for unit in self.units)
 
 
 def load(path: str | os.PathLike) -> RunRecord:
-    """Read a ``run.json`` (or the one inside a run directory)."""
-    p = Path(path)
-    p = p if p.suffix == ".json" else p / "run.json"
+    """Read and validate a ``run.json`` (or the one inside a run directory)."""
+    p = run_json_path(path)
     try:
         return RunRecord.model_validate_json(p.read_text())
     except FileNotFoundError:
-        raise OutputDirError(f"{p} not found: is {p.parent} a rigor run directory?") from None
+        raise not_found(p) from None
     except ValueError as exc:
-        raise OutputDirError(f"{p} is not a valid run record ({exc.__class__.__name__}); "
-                             "was it written by rigor?") from exc
+        raise not_a_record(p, exc.__class__.__name__) from exc
 
 
 class _UnitHandle:

@@ -19,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import re
 import time
 import uuid
 from collections.abc import Callable, Iterable, Iterator
@@ -31,15 +30,14 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from rigor.errors import ArtifactError
 from rigor.io.store_fs import StoreFS
-from rigor.io.store_keys import (NAME, array_digest, canonical_json, check_arrays, check_json, chunks_for,
-                                 make_key)
+from rigor.io.store_keys import array_digest, canonical_json, check_arrays, check_json, chunks_for, make_key
+from rigor.io.store_layout import MARKER, artifact_relpath, complete_keys
 from rigor.io.store_lease import cas_lease, settle_lease
 from rigor.io.store_lock import local_lock
 
 log = logging.getLogger(__name__)
 
 FORMAT = "rigor.artifact/1"
-MARKER = ".complete"
 Arrays = dict[str, np.ndarray]
 __all__ = ["ArtifactRef", "ArtifactStore", "array_digest", "canonical_json", "chunks_for", "make_key"]
 
@@ -67,10 +65,7 @@ class ArtifactStore:
 
     # --- paths ----------------------------------------------------------------------------------------
     def _path(self, kind: str, key: str, fmt: str) -> str:
-        if not NAME.match(kind) or not re.fullmatch(r"[0-9a-f]{8,64}", key):
-            raise ArtifactError(f"bad artifact id {kind!r}/{key!r}: kind must be [A-Za-z0-9_.-]+, "
-                                "key a hex digest from make_key")
-        return self.fs.join(kind, key[:2], f"{key}.{fmt}")
+        return self.fs.join(artifact_relpath(kind, key, fmt))
 
     # --- lookup ---------------------------------------------------------------------------------------
     def get(self, kind: str, key: str) -> ArtifactRef | None:
@@ -102,22 +97,12 @@ class ArtifactStore:
 
     def complete_keys(self, kind: str, keys: Iterable[str]) -> set[str]:
         """Those of ``keys`` whose ``kind`` artifact is complete (its marker or JSON file is there, as
-        :meth:`exists` asks, but the marker is not read): one listing per ``<kind>/<key[:2]>`` folder, then
-        a marker check only for the zarr groups that are there. For the thousands of pending keys that
-        ``rigor status`` asks about during a long run, an object store answers a few hundred listings
-        instead of two failed reads per missing key (on a local folder the two cost about the same)."""
-        wanted: dict[str, list[str]] = {}
-        for key in keys:
-            self._path(kind, key, "json")  # validates the id
-            wanted.setdefault(key[:2], []).append(key)
-        found = set()
-        for prefix, group in wanted.items():
-            names = self.fs.listdir(self.fs.join(kind, prefix))
-            for key in group:
-                if f"{key}.json" in names or (f"{key}.zarr" in names and self.fs.exists(
-                        f"{self._path(kind, key, 'zarr')}/{MARKER}")):
-                    found.add(key)
-        return found
+        :meth:`exists` asks, but the marker is not read): one listing per ``<kind>/<key[:2]>`` folder, then a
+        marker check only for the zarr groups that are there (:func:`rigor.io.store_layout.complete_keys`).
+        For the thousands of pending keys that ``rigor status`` asks about during a long run, an object store
+        answers a few hundred listings instead of two failed reads per missing key (on a local folder the two
+        cost about the same)."""
+        return complete_keys(self.fs.root, kind, keys, self.fs.listdir, self.fs.exists)
 
     def is_valid(self, kind: str, key: str, *, full: bool = True) -> bool:
         """True when the artifact exists and (``full``) every checksum verifies; a bad one is quarantined."""

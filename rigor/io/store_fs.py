@@ -28,6 +28,7 @@ from fsspec.implementations.local import LocalFileSystem
 
 from rigor.errors import ArtifactError, ConfigError
 from rigor.io.store_cas import S3Conditional, conditional_writes
+from rigor.io.store_layout import list_local
 
 if TYPE_CHECKING:
     import zarr
@@ -120,11 +121,7 @@ class StoreFS:
         """The names (not paths) directly below the folder ``path``; empty when it does not exist. One
         ``os.scandir`` locally, one listing request on an object store."""
         if self.is_local:
-            try:
-                with os.scandir(path) as entries:
-                    return {e.name for e in entries}
-            except (FileNotFoundError, NotADirectoryError):
-                return set()
+            return list_local(path)
         self.fs.invalidate_cache(path)  # s3fs keeps listings: another worker may have written since
         try:
             return {p.rstrip("/").rsplit("/", 1)[-1] for p in self.fs.ls(path, detail=False)}

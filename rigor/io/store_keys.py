@@ -8,17 +8,16 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import re
 from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
 
 from rigor.errors import ArtifactError
+from rigor.io.store_layout import NAME
 
 ROW_CHUNK_BYTES = 256 * 1024  # a leading-axis item at least this big is its own chunk
 TARGET_CHUNK_BYTES = 4 * 1024 * 1024
-NAME = re.compile(r"^[A-Za-z0-9_.-]+$")  # an artifact kind or array name
 
 
 def canonical_json(obj: Any) -> str:

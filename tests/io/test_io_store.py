@@ -16,6 +16,7 @@ import pytest
 
 from rigor.errors import ArtifactError
 from rigor.io.store import ArtifactRef, ArtifactStore, chunks_for, make_key
+from rigor.io.store_layout import complete_keys, list_local, local_root
 from rigor.io.store_lock import LockTimeoutError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -138,6 +139,10 @@ def test_complete_keys_agrees_with_exists(store):
     found = store.complete_keys("predict", keys)
     assert found == {k for k in keys if store.exists("predict", k)}
     assert found == set(keys[:12]) - {half}
+    root = local_root(store.url)  # `rigor status` lists a local store without opening it (store_layout)
+    assert (root is None) == (not store.fs.is_local)  # the same decision as StoreFS (fsspec)
+    if root is not None:
+        assert complete_keys(root, "predict", keys, list_local, os.path.exists) == found
     assert store.complete_keys("align", keys) == {keys[20]}
     assert store.complete_keys("nothing", keys) == set()
     with pytest.raises(ArtifactError, match="bad artifact id"):
