@@ -56,13 +56,19 @@ def time_status(run_dir: Path) -> tuple[float, float, str]:
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "rigor", "status", str(run_dir)], capture_output=True, text=True,
-                          env=os.environ.copy())
+                          env=os.environ.copy(), cwd=run_dir)  # not a checkout: `-m` puts the cwd first on sys.path
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"rigor status failed: {proc.stderr.strip()}")
     return wall, cpu, proc.stdout.strip().splitlines()[-1]
+
+
+def rigor_used(run_dir: Path) -> str:
+    """The rigor package the timed child imports (PYTHONPATH, else the installed one)."""
+    return subprocess.run([sys.executable, "-c", "import rigor, os; print(os.path.dirname(rigor.__file__))"],
+                          capture_output=True, text=True, check=True, cwd=run_dir).stdout.strip()
 
 
 def main() -> None:
@@ -83,7 +89,7 @@ def main() -> None:
     print(json.dumps({"units": args.units, "done": args.done, "runs": args.runs,
                       "wall_s_median": round(statistics.median(walls), 3), "wall_s_max": round(max(walls), 3),
                       "cpu_s_median": round(statistics.median(cpus), 3), "cpu_s_max": round(max(cpus), 3),
-                      "totals": last, "rigor": str(Path(__import__("rigor").__file__).parent)}))
+                      "totals": last, "rigor": rigor_used(run_dir)}))
 
 
 if __name__ == "__main__":
