@@ -26,9 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.common import machine  # noqa: E402
-from bench.level_walks import window_errors  # noqa: E402
-from rigor.config import load_config  # noqa: E402
-from rigor.io.calib import read_kalibr  # noqa: E402
+from bench.level_walks import level_setup, parse_level_args, window_errors  # noqa: E402
 from rigor.synthetic.handheld import HandheldMotion, synthesize_imu  # noqa: E402
 from rigor.synthetic.trajectories import Walk, poses_from_positions  # noqa: E402
 
@@ -81,14 +79,8 @@ def main() -> None:
     ap.add_argument("--imu-rate-hz", type=float, default=200.0)
     ap.add_argument("--methods", nargs="+", default=["smoother", "velocity"])
     ap.add_argument("--motions", nargs="+", help="a subset of the motions (default: all)")
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a level config field for every method, e.g. velocity_speed_segment_s=0")
-    ap.add_argument("--json", help="write the numbers here")
-    args = ap.parse_args()
-    print(machine(), flush=True)
-    calib = read_kalibr(args.calib)
-    base = load_config()
-    extra = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    args = parse_level_args(ap)
+    calib, base, extra = level_setup(args)
     tw = np.arange(0.0, DURATION_S + 1e-9, 1.0 / WALK_HZ)
     rows = []
     for name, (speed, rate) in motion_profiles(tw).items():

@@ -63,6 +63,20 @@ def window_errors(t, acc, gyr, up, t0: float, t1: float, cfg, noise) -> np.ndarr
     return np.degrees(np.arccos(np.clip(np.einsum("ni,ni->n", g, up[sel][frames]), -1.0, 1.0)))
 
 
+def parse_level_args(ap: argparse.ArgumentParser):
+    """Add ``--set FIELD=VALUE`` and ``--json`` (shared with bench/level_motions.py) and parse."""
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a level config field for every method, e.g. smoother_gyro_walk_scale=1")
+    ap.add_argument("--json", help="write the numbers here")
+    return ap.parse_args()
+
+
+def level_setup(args):
+    """Print the machine; ``(calibration, the default config, the --set overrides as a dict)``."""
+    print(machine(), flush=True)
+    return read_kalibr(args.calib), load_config(), {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calib", required=True, help="Kalibr camchain (kalibr_imu_chain.yaml beside it)")
@@ -73,14 +87,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--windows-s", type=float, nargs="+", default=[30.0, 60.0, 0.0], help="0 = the whole walk")
     ap.add_argument("--methods", nargs="+", default=["smoother", "window", "velocity", "complementary"])
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a level config field for every method, e.g. smoother_gyro_walk_scale=1")
-    ap.add_argument("--json", help="write the numbers here")
-    args = ap.parse_args()
-    print(machine(), flush=True)
-    calib = read_kalibr(args.calib)
-    base = load_config()
-    extra = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    args = parse_level_args(ap)
+    calib, base, extra = level_setup(args)
     errs: dict[tuple[float, str], list[np.ndarray]] = {}
     secs: dict[str, float] = {}
     for spec in args.walks:
