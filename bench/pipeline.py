@@ -109,8 +109,8 @@ def main(argv=None) -> int:
     work = Path(args.work or tempfile.mkdtemp(prefix="rigor-bench-pipeline-"))
     print(f"# {machine()}")
     print(f"# capture {capture}, latency {args.latency_s_per_view} s/view, cpu_workers {args.cpu_workers}")
-    for mode in args.modes.split(","):
-        r = run_once(capture, work / mode, mode, args)
+    for i, mode in enumerate(args.modes.split(",")):  # a fresh directory each, so a mode can be repeated
+        r = run_once(capture, work / f"{i}-{mode}", mode, args)
         print(f"{r['mode']:<10} wall {r['wall_s']:7.2f} s  predictor {r['predictor_s']:7.2f} s "
               f"({r['calls']} calls, {r['views']} views)  wall/predictor {r['wall_s'] / r['predictor_s']:.3f}  "
               f"[{r['blocks']} blocks, {r['loops_verified']} loops verified]", flush=True)
