@@ -78,8 +78,9 @@ class LevelConfig(Section):
     smoother_robust: Literal["cauchy", "huber", "none"] = Field("cauchy", description="method smoother (and "
                                                                 "velocity's gravity factors): robust loss of the "
                                                                 "gravity-direction factors")
-    velocity_speed_sigma_mps: float = Field(0.4, gt=0, description="method velocity: spread (m/s) of the "
-                                            "horizontal walking speed about its one unknown mean")
+    velocity_speed_sigma_mps: float = Field(0.4, gt=0, description="method velocity: spread (m/s) of a node's "
+                                            "horizontal speed about the unknown walking speed (one per node, or "
+                                            "one for the stream: velocity_speed_walk_mps)")
     velocity_speed_walk_mps: float = Field(0.14, ge=0, description="method velocity: the walking speed is one "
                                            "unknown per node, consecutive ones linked by a random walk of this "
                                            "density (m/s per sqrt(s)): a person's pace drifts over minutes "

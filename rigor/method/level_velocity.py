@@ -145,13 +145,14 @@ def _add_speeds(graph, values, t: np.ndarray, gyro: np.ndarray, nodes: np.ndarra
 
     speeds = np.array([np.hypot(*values.atVector(V(n))[:2]) for n in range(len(nodes))])
     walk = cfg.velocity_speed_walk_mps
-    speed_of = np.arange(len(nodes)) if walk > 0 else np.zeros(len(nodes), dtype=int)
-    for k in np.unique(speed_of):
-        values.insert(S(int(k)), np.array([float(speeds[k] if walk > 0 else speeds.mean())]))
+    if walk <= 0:
+        speeds = speeds.mean(keepdims=True)  # one speed for the stream
+    for k, s in enumerate(speeds):
+        values.insert(S(k), np.array([float(s)]))
         if k:
             sig = walk * np.sqrt(t[nodes[k]] - t[nodes[k - 1]])
-            graph.add(gtsam.BetweenFactorVector(S(int(k) - 1), S(int(k)), np.zeros(1),
-                                                gtsam.noiseModel.Isotropic.Sigma(1, sig)))
+            graph.add(gtsam.BetweenFactorVector(S(k - 1), S(k), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, sig)))
+    speed_of = np.arange(len(nodes)) if walk > 0 else np.zeros(len(nodes), dtype=int)
     est = (gtsam.noiseModel.mEstimator.Huber.Create(1.345) if cfg.velocity_speed_robust == "huber"
            else gtsam.noiseModel.mEstimator.Cauchy.Create(1.0))
     for n in range(len(nodes)):  # people slow down in a turn: the sigma grows with the turn rate
